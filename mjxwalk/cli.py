@@ -1,0 +1,27 @@
+"""Shared command-line plumbing: one-line errors and exit codes instead of tracebacks."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+
+EXIT_USAGE = 2
+
+
+class UserError(Exception):
+    """Something the user can fix (a path, a flag, a config value), described in one line."""
+
+
+def run_main(main: Callable[[], int], prog: str) -> None:
+    """Runs ``main`` and turns user errors and Ctrl-C into a message and a non-zero exit."""
+    from mjxwalk.config import ConfigError
+
+    try:
+        code = main()
+    except (UserError, ConfigError) as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        code = EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        code = 130
+    sys.exit(code)

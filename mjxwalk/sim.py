@@ -1,0 +1,113 @@
+"""Batched MJX stepping of the Atlas scene: start states and scanned physics rollouts.
+
+These are the physics primitives that the standing tests, the physics benchmark and the
+``mjxwalk.train`` demo share. The environment (a later layer) builds on the same calls.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from mjxwalk.atlas import Atlas
+
+
+def perturbed_stand(
+    mj_model: mujoco.MjModel,
+    mjx_model: mjx.Model,
+    atlas: Atlas,
+    key: jax.Array,
+    batch: int,
+    joint_noise: float = 0.02,
+) -> mjx.Data:
+    """A batch of MJX states at the ``stand`` keyframe, joint angles jittered uniformly.
+
+    Args:
+      mj_model: the host model ``mjx_model`` was built from (for the keyframe).
+      mjx_model: the MJX model.
+      atlas: the model's index tables.
+      key: PRNG key.
+      batch: number of copies.
+      joint_noise: half-width (rad) of the uniform noise added to every hinge angle, clipped to the
+        joint's range. The servo targets stay at the keyframe, so the servos must pull the robot back.
+
+    Returns:
+      ``mjx.Data`` with a leading batch axis, after ``mjx.forward``.
+    """
+    ctrl0 = np.zeros(mj_model.nu, np.float32)
+    ctrl0[atlas.actuator_ids] = atlas.stand_ctrl
+    return _perturbed_stand(
+        mjx_model,
+        jnp.asarray(atlas.stand_qpos),
+        jnp.asarray(ctrl0),
+        jnp.asarray(atlas.qpos_adr),
+        jnp.asarray(atlas.joint_range),
+        key,
+        jnp.float32(joint_noise),
+        batch,
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("batch",))
+def _perturbed_stand(mjx_model, qpos0, ctrl0, qpos_adr, joint_range, key, joint_noise, batch):
+    noise = jax.random.uniform(key, (batch, qpos_adr.shape[0]), minval=-1.0, maxval=1.0)
+    angles = jnp.clip(qpos0[qpos_adr] + joint_noise * noise, joint_range[:, 0], joint_range[:, 1])
+    qpos = jnp.tile(qpos0, (batch, 1)).at[:, qpos_adr].set(angles)
+
+    def one(q):
+        data = mjx.make_data(mjx_model).replace(qpos=q, ctrl=ctrl0)
+        return mjx.forward(mjx_model, data)
+
+    return jax.vmap(one)(qpos)
+
+
+@functools.partial(jax.jit, static_argnames=("n_steps", "trace_every", "pelvis_body", "torso_body"))
+def rollout(
+    mjx_model: mjx.Model,
+    data: mjx.Data,
+    n_steps: int,
+    trace_every: int = 1,
+    pelvis_body: int = 1,
+    torso_body: int = 4,
+) -> tuple[mjx.Data, dict[str, jax.Array]]:
+    """Steps a batch of states ``n_steps`` times under fixed controls, inside one ``lax.scan``.
+
+    The model is an argument, not a constant, so that one compiled rollout serves every model of
+    the same shapes (the falling test switches the servos off by changing gains, not the code).
+
+    Returns:
+      The final batched data, and a trace sampled every ``trace_every`` steps:
+      ``pelvis_z`` (T, B), ``torso_up_z`` (T, B) (the z component of the torso's up axis, cos of
+      its tilt) and ``finite`` (T, B).
+    """
+    if n_steps % trace_every:
+        raise ValueError(f"n_steps ({n_steps}) must be a multiple of trace_every ({trace_every})")
+    step = jax.vmap(mjx.step, in_axes=(None, 0))
+
+    def inner(d, _):
+        return step(mjx_model, d), None
+
+    def outer(d, _):
+        d, _ = jax.lax.scan(inner, d, None, length=trace_every)
+        finite = jnp.all(jnp.isfinite(d.qpos), axis=-1) & jnp.all(jnp.isfinite(d.qvel), axis=-1)
+        trace = {
+            "pelvis_z": d.xpos[:, pelvis_body, 2],
+            "torso_up_z": d.xmat[:, torso_body, 2, 2],
+            "finite": finite,
+        }
+        return d, trace
+
+    return jax.lax.scan(outer, data, None, length=n_steps // trace_every)
+
+
+def servos_off(mjx_model: mjx.Model) -> mjx.Model:
+    """The same model with every position servo's gains set to zero: the robot goes limp."""
+    return mjx_model.replace(
+        actuator_gainprm=jnp.zeros_like(mjx_model.actuator_gainprm),
+        actuator_biasprm=jnp.zeros_like(mjx_model.actuator_biasprm),
+    )
