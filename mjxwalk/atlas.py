@@ -37,10 +37,9 @@ JOINT_NAMES: tuple[str, ...] = (
 
 #: The 15 joints the paper walks with (Sec. 2.1): both legs and the back. This is also the order of
 #: the low-level action's 15 two-bit fields.
-WALKING_JOINT_NAMES: tuple[str, ...] = (
-    tuple(f"{side}_leg_{j}" for side in "lr" for j in ("hpz", "hpx", "hpy", "kny", "aky", "akx"))
-    + ("back_bkz", "back_bky", "back_bkx")
-)
+WALKING_JOINT_NAMES: tuple[str, ...] = tuple(
+    f"{side}_leg_{j}" for side in "lr" for j in ("hpz", "hpx", "hpy", "kny", "aky", "akx")
+) + ("back_bkz", "back_bky", "back_bkx")
 
 #: The other 15 joints (neck and arms), held at a nominal pose while walking.
 HELD_JOINT_NAMES: tuple[str, ...] = tuple(n for n in JOINT_NAMES if n not in WALKING_JOINT_NAMES)
@@ -68,8 +67,8 @@ def load_spec(contacts: ContactSet = "full", visual: bool = True) -> mujoco.MjSp
     """Reads ``scene.xml`` into an editable spec.
 
     Args:
-      contacts: which geoms touch the floor: ``"full"`` (feet and fall geometry), ``"feet"`` (the four
-        foot boxes only) or ``"none"`` (no contacts at all; for profiling).
+      contacts: which geoms touch the floor: ``"full"`` (feet and fall geometry), ``"feet"``
+        (the four foot boxes only) or ``"none"`` (no contacts at all; for profiling).
       visual: keep the visual-only geoms. MJX computes the pose of every geom on every step, so the
         models that MJX steps are built without them; qpos, qvel and ctrl layouts are unchanged.
 

@@ -1,7 +1,8 @@
 """Typed run configuration: YAML loading, ``--set`` overrides and validation, all up front.
 
-Every key a YAML file may hold is a field below; an unknown key, a value of the wrong type or a value
-out of range raises ``ConfigError`` with a one-line message naming the key, which the CLIs print
+Every key a YAML file may hold is a field below; an unknown key, a value of the wrong type or a
+value out of range raises ``ConfigError`` with a one-line message naming the key, which the CLIs
+print
 without a traceback.
 """
 
@@ -32,9 +33,13 @@ class SimConfig:
 
     def validate(self, where: str) -> None:
         if self.contacts not in CONTACT_SETS:
-            raise ConfigError(f"{where}.contacts must be one of {list(CONTACT_SETS)}, got {self.contacts!r}")
+            raise ConfigError(
+                f"{where}.contacts must be one of {list(CONTACT_SETS)}, got {self.contacts!r}"
+            )
         if not 0.0 <= self.joint_noise <= 0.5:
-            raise ConfigError(f"{where}.joint_noise must be in [0, 0.5] rad, got {self.joint_noise}")
+            raise ConfigError(
+                f"{where}.joint_noise must be in [0, 0.5] rad, got {self.joint_noise}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,7 +64,9 @@ class DemoConfig:
         if self.seconds <= 0:
             raise ConfigError(f"{where}.seconds must be > 0, got {self.seconds}")
         if not 0 < self.report_every_s <= self.seconds:
-            raise ConfigError(f"{where}.report_every_s must be in (0, seconds], got {self.report_every_s}")
+            raise ConfigError(
+                f"{where}.report_every_s must be in (0, seconds], got {self.report_every_s}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,7 +124,9 @@ def _apply_override(raw: dict, assignment: str) -> None:
     try:
         value = yaml.safe_load(text)
     except yaml.YAMLError as err:
-        raise ConfigError(f"--set {dotted}: cannot parse {text!r} ({err.__class__.__name__})") from None
+        raise ConfigError(
+            f"--set {dotted}: cannot parse {text!r} ({err.__class__.__name__})"
+        ) from None
     node = raw
     for k in keys[:-1]:
         child = node.setdefault(k, {})
@@ -164,5 +173,3 @@ def _deep_copy(raw: Any) -> Any:
     if isinstance(raw, list):
         return [_deep_copy(v) for v in raw]
     return raw
-
-

@@ -34,7 +34,8 @@ def perturbed_stand(
       key: PRNG key.
       batch: number of copies.
       joint_noise: half-width (rad) of the uniform noise added to every hinge angle, clipped to the
-        joint's range. The servo targets stay at the keyframe, so the servos must pull the robot back.
+        joint's range. The servo targets stay at the keyframe, so the servos must pull the robot
+        back.
 
     Returns:
       ``mjx.Data`` with a leading batch axis, after ``mjx.forward``.
@@ -111,3 +112,12 @@ def servos_off(mjx_model: mjx.Model) -> mjx.Model:
         actuator_gainprm=jnp.zeros_like(mjx_model.actuator_gainprm),
         actuator_biasprm=jnp.zeros_like(mjx_model.actuator_biasprm),
     )
+
+
+def trace_interval(chunk_steps: int, preferred: int = 10) -> int:
+    """Steps between trace samples: ``preferred`` (50 ms at dt = 5 ms) when it divides the chunk.
+
+    The CLI, the benchmark and the tests all pick their interval here, so that equal chunk sizes
+    give the same compiled rollout and the persistent cache serves all of them.
+    """
+    return preferred if chunk_steps % preferred == 0 else 1

@@ -55,13 +55,15 @@ def standing_demo(cfg: config_lib.Config) -> int:
     )
     print(
         f"device {jax.devices()[0].platform}, {batch} envs, contacts {cfg.sim.contacts},"
-        f" {n_chunks * chunk_steps * dt:.1f} s simulated in {n_chunks} chunks of {chunk_steps} steps"
+        f" {n_chunks * chunk_steps * dt:.1f} s simulated in {n_chunks} chunks"
+        f" of {chunk_steps} steps"
     )
     data = sim.perturbed_stand(
         mj_model, mjx_model, atlas, jax.random.PRNGKey(cfg.seed), batch, cfg.sim.joint_noise
     )
+    trace_every = sim.trace_interval(chunk_steps)
     run = sim.rollout.lower(
-        mjx_model, data, chunk_steps, chunk_steps, atlas.pelvis_body, atlas.torso_body
+        mjx_model, data, chunk_steps, trace_every, atlas.pelvis_body, atlas.torso_body
     )
     t0 = time.perf_counter()
     compiled = run.compile()

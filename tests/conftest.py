@@ -1,0 +1,103 @@
+"""Shared fixtures: one tiny config, and compiled MJX functions built once per test session.
+
+The JAX persistent compilation cache is switched on here and handed to every subprocess a test
+starts (through the environment), so each MJX program is compiled once per machine.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjxwalk import config as config_lib
+from mjxwalk.jax_setup import CACHE_ENV, enable_compilation_cache
+
+REPO = Path(__file__).resolve().parent.parent
+TINY_CONFIG = REPO / "tests" / "data" / "tiny.yaml"
+
+_cache = enable_compilation_cache()
+os.environ[CACHE_ENV] = str(_cache)  # inherited by subprocesses
+os.environ["JAX_COMPILATION_CACHE_DIR"] = str(_cache)
+
+
+@pytest.fixture(scope="session")
+def tiny_config() -> config_lib.Config:
+    return config_lib.load(TINY_CONFIG)
+
+
+@pytest.fixture(scope="session")
+def mj_model():
+    from mjxwalk import atlas
+
+    return atlas.load_model(visual=False)
+
+
+@pytest.fixture(scope="session")
+def atlas_tables(mj_model):
+    from mjxwalk import atlas
+
+    return atlas.describe(mj_model)
+
+
+@pytest.fixture(scope="session")
+def mjx_model(mj_model):
+    from mujoco import mjx
+
+    return mjx.put_model(mj_model)
+
+
+def run_python(*args: str, timeout: float = 600):
+    """Runs ``python ARGS`` from the repository root; returns the CompletedProcess."""
+    import subprocess
+
+    return subprocess.run(
+        [sys.executable, *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=dict(os.environ),
+    )
+
+
+@pytest.fixture(scope="session")
+def chunked_rollout(tiny_config, mj_model, mjx_model, atlas_tables):
+    """``run(model, seconds)``: the tiny config's batch rolled out in its 0.5 s chunks.
+
+    Every call reuses one compiled chunk (the model is an argument), so standing and falling share
+    it. Returns the trace dict with arrays of shape (samples, batch) and the sample times (s).
+    """
+    import jax
+
+    from mjxwalk import sim
+
+    dt = mj_model.opt.timestep
+    chunk = round(tiny_config.demo.report_every_s / dt)
+    every = sim.trace_interval(chunk)
+    start = sim.perturbed_stand(
+        mj_model,
+        mjx_model,
+        atlas_tables,
+        jax.random.PRNGKey(tiny_config.seed),
+        tiny_config.env.num_envs,
+        tiny_config.sim.joint_noise,
+    )
+
+    def run(model, seconds: float):
+        data, traces = start, []
+        for _ in range(round(seconds / (chunk * dt))):
+            data, trace = sim.rollout(
+                model, data, chunk, every, atlas_tables.pelvis_body, atlas_tables.torso_body
+            )
+            traces.append(jax.tree.map(np.asarray, trace))
+        trace = {k: np.concatenate([t[k] for t in traces]) for k in traces[0]}
+        times = dt * every * np.arange(1, trace["pelvis_z"].shape[0] + 1)
+        start_z = np.asarray(start.xpos[:, atlas_tables.pelvis_body, 2])
+        start_up = np.asarray(start.xmat[:, atlas_tables.torso_body, 2, 2])
+        return trace, times, start_z, start_up
+
+    return run
