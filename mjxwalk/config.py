@@ -2,8 +2,7 @@
 
 Every key a YAML file may hold is a field below; an unknown key, a value of the wrong type or a
 value out of range raises ``ConfigError`` with a one-line message naming the key, which the CLIs
-print
-without a traceback.
+print without a traceback.
 """
 
 from __future__ import annotations
