@@ -17,6 +17,9 @@ Atlas variants (one piece removed at a time, to find where the time goes):
   iter1      as full, with 1 solver iteration and 4 line-search iterations
   cg         as full, with the CG solver instead of Newton
   dt10       as full, with a 10 ms time step (same cost per step; shown for stability checks)
+
+A variant may carry solver modifiers after '+': iN (N solver iterations), lsN (N line-search
+iterations), cg or newton. For example ``feet+i2+ls4``.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import re
 import statistics
 import sys
 import time
@@ -47,8 +51,9 @@ from mjxwalk.jax_setup import enable_compilation_cache  # noqa: E402
 VARIANTS = ("full", "feet", "nocontact", "visual", "iter1", "cg", "dt10")
 
 
-def atlas_variant(name: str) -> tuple[mujoco.MjModel, np.ndarray, np.ndarray]:
-    """The host model of one variant, and its start qpos and ctrl."""
+def atlas_variant(spec: str) -> tuple[mujoco.MjModel, np.ndarray, np.ndarray]:
+    """The host model of one variant (``name[+modifier...]``), and its start qpos and ctrl."""
+    name, *modifiers = spec.split("+")
     contacts = {"feet": "feet", "nocontact": "none"}.get(name, "full")
     model = atlas_lib.load_model(contacts=contacts, visual=(name == "visual"))
     if name == "iter1":
@@ -57,6 +62,15 @@ def atlas_variant(name: str) -> tuple[mujoco.MjModel, np.ndarray, np.ndarray]:
         model.opt.solver = mujoco.mjtSolver.mjSOL_CG
     elif name == "dt10":
         model.opt.timestep = 0.01
+    for mod in modifiers:
+        if mod == "cg":
+            model.opt.solver = mujoco.mjtSolver.mjSOL_CG
+        elif mod == "newton":
+            model.opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+        elif mod.startswith("ls"):
+            model.opt.ls_iterations = int(mod[2:])
+        elif mod.startswith("i"):
+            model.opt.iterations = int(mod[1:])
     tables = atlas_lib.describe(model)
     ctrl = np.zeros(model.nu)
     ctrl[tables.actuator_ids] = tables.stand_ctrl
@@ -132,9 +146,13 @@ def parse_args(argv=None):
     if any(b < 1 for b in args.batch_sizes) or args.steps < 1 or args.repeats < 1:
         parser.error("batch sizes, --steps and --repeats must be positive")
     args.variants = args.variants.split(",")
-    unknown = [v for v in args.variants if v not in VARIANTS]
-    if unknown:
-        parser.error(f"unknown variant {unknown[0]!r}; choose from {', '.join(VARIANTS)}")
+    for variant in args.variants:
+        name, *modifiers = variant.split("+")
+        if name not in VARIANTS:
+            parser.error(f"unknown variant {name!r}; choose from {', '.join(VARIANTS)}")
+        for mod in modifiers:
+            if mod not in ("cg", "newton") and not re.fullmatch(r"(i|ls)[1-9][0-9]*", mod):
+                parser.error(f"unknown modifier {mod!r} in {variant!r} (iN, lsN, cg, newton)")
     return args
 
 
@@ -177,14 +195,14 @@ def main(argv=None) -> int:
 
 def _print(row, ref):
     if "error" in row:
-        print(f"{row['model']:<16}{row['batch']:>8}  {row['error']}", flush=True)
+        print(f"{row['model']:<20}{row['batch']:>8}  {row['error']}", flush=True)
         return
     ratio = ""
     if ref is not None and "steps_per_s" in ref:
         ratio = f"{row['steps_per_s'] / ref['steps_per_s']:.2f}"
         row["vs_humanoid"] = row["steps_per_s"] / ref["steps_per_s"]
     print(
-        f"{row['model']:<16}{row['batch']:>8}{row['compile_s']:>11.1f}{row['steps_per_s']:>14,.0f}"
+        f"{row['model']:<20}{row['batch']:>8}{row['compile_s']:>11.1f}{row['steps_per_s']:>14,.0f}"
         f"{row['ms_per_step']:>10.2f}{row['spread']:>8.2f}{ratio:>13}",
         flush=True,
     )
