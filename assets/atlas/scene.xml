@@ -12,7 +12,7 @@
 <mujoco model="atlas_v5_scene">
   <include file="atlas.xml"/>
 
-  <option timestep="0.005" integrator="implicitfast" solver="Newton" iterations="4" ls_iterations="8"
+  <option timestep="0.005" integrator="implicitfast" solver="Newton" iterations="3" ls_iterations="4"
           cone="pyramidal">
     <flag eulerdamp="disable"/>
   </option>
