@@ -70,20 +70,20 @@ def standing_demo(cfg: config_lib.Config) -> int:
     print(f"compiled in {time.perf_counter() - t0:.1f} s")
 
     start_z = float(np.mean(np.asarray(data.xpos[:, atlas.pelvis_body, 2])))
-    run_time = 0.0
+    run_time, finite = 0.0, True
     for i in range(n_chunks):
         t0 = time.perf_counter()
         data, trace = compiled(mjx_model, data)
         jax.block_until_ready(trace)
         run_time += time.perf_counter() - t0
         z = np.asarray(trace["pelvis_z"][-1])
+        finite = finite and bool(np.all(np.asarray(trace["finite"])))
         up = int(np.sum(z > FALLEN_PELVIS_Z))
         rate = (i + 1) * chunk_steps * batch / run_time
         print(
             f"  t={(i + 1) * chunk_steps * dt:6.1f} s  standing {up}/{batch}"
             f"  pelvis z mean {z.mean():.3f} m  {rate:,.0f} physics steps/s"
         )
-    finite = bool(np.all(np.asarray(trace["finite"])))
     print(
         f"done: {up}/{batch} standing, pelvis z {start_z:.3f} -> {z.mean():.3f} m,"
         f" all states finite: {finite}"
