@@ -51,6 +51,14 @@ from mjxwalk.jax_setup import enable_compilation_cache  # noqa: E402
 VARIANTS = ("full", "feet", "nocontact", "visual", "iter1", "cg", "dt10")
 
 
+def _hinges(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """qpos addresses and ranges of the hinge joints (unlimited ones get an infinite range)."""
+    hinges = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
+    limited = model.jnt_limited[hinges].astype(bool)[:, None]
+    ranges = np.where(limited, model.jnt_range[hinges], [-np.inf, np.inf])
+    return model.jnt_qposadr[hinges], ranges.astype(np.float32)
+
+
 def atlas_variant(spec: str) -> tuple[mujoco.MjModel, np.ndarray, np.ndarray]:
     """The host model of one variant (``name[+modifier...]``), and its start qpos and ctrl."""
     name, *modifiers = spec.split("+")
@@ -82,23 +90,21 @@ def humanoid() -> tuple[mujoco.MjModel, np.ndarray, np.ndarray]:
     return model, model.qpos0.copy(), np.zeros(model.nu)
 
 
-@jax.jit
-def _start(mjx_model, qpos0, ctrl0, noise):
-    def one(n):
-        qpos = qpos0.at[7:].add(n)
-        return mjx.forward(mjx_model, mjx.make_data(mjx_model).replace(qpos=qpos, ctrl=ctrl0))
-
-    return jax.vmap(one)(noise)
-
-
 def measure(label, mj_model, qpos0, ctrl0, batch, steps, repeats, impl) -> dict:
     row = {"model": label, "batch": batch, "nv": mj_model.nv, "ngeom": mj_model.ngeom}
     try:
         mjx_model = mjx.put_model(mj_model, impl=impl)
-        noise = 0.02 * jax.random.uniform(
-            jax.random.PRNGKey(0), (batch, mj_model.nq - 7), minval=-1, maxval=1
+        qpos_adr, ranges = _hinges(mj_model)
+        data = sim.jittered_batch(
+            mjx_model,
+            jnp.asarray(qpos0),
+            jnp.asarray(ctrl0, jnp.float32),
+            jnp.asarray(qpos_adr),
+            jnp.asarray(ranges),
+            jax.random.PRNGKey(0),
+            jnp.float32(0.02),
+            batch,
         )
-        data = _start(mjx_model, jnp.asarray(qpos0), jnp.asarray(ctrl0, jnp.float32), noise)
         jax.block_until_ready(data)
         t0 = time.perf_counter()
         run = sim.rollout.lower(mjx_model, data, steps, steps, 1, 1).compile()

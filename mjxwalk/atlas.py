@@ -135,14 +135,6 @@ class Atlas:
     stand_qpos: np.ndarray  # (nq,)
     stand_ctrl: np.ndarray  # (30,) DRC order
 
-    @property
-    def walking_range(self) -> np.ndarray:
-        return self.joint_range[self.walking]
-
-    @property
-    def walking_qpos_adr(self) -> np.ndarray:
-        return self.qpos_adr[self.walking]
-
 
 def describe(model: mujoco.MjModel) -> Atlas:
     """Builds the index tables for a compiled Atlas scene, checking the model's structure."""

@@ -42,7 +42,7 @@ def perturbed_stand(
     """
     ctrl0 = np.zeros(mj_model.nu, np.float32)
     ctrl0[atlas.actuator_ids] = atlas.stand_ctrl
-    return _perturbed_stand(
+    return jittered_batch(
         mjx_model,
         jnp.asarray(atlas.stand_qpos),
         jnp.asarray(ctrl0),
@@ -55,7 +55,13 @@ def perturbed_stand(
 
 
 @functools.partial(jax.jit, static_argnames=("batch",))
-def _perturbed_stand(mjx_model, qpos0, ctrl0, qpos_adr, joint_range, key, joint_noise, batch):
+def jittered_batch(mjx_model, qpos0, ctrl0, qpos_adr, joint_range, key, joint_noise, batch):
+    """``batch`` copies of ``qpos0``, the angles at ``qpos_adr`` jittered uniformly by up to
+    ``joint_noise`` and clipped to ``joint_range`` (J, 2), with controls ``ctrl0``, after
+    ``mjx.forward``.
+
+    Model-agnostic: ``perturbed_stand`` calls it for Atlas, the benchmark for the MJX humanoid.
+    """
     noise = jax.random.uniform(key, (batch, qpos_adr.shape[0]), minval=-1.0, maxval=1.0)
     angles = jnp.clip(qpos0[qpos_adr] + joint_noise * noise, joint_range[:, 0], joint_range[:, 1])
     qpos = jnp.tile(qpos0, (batch, 1)).at[:, qpos_adr].set(angles)
@@ -72,9 +78,9 @@ def rollout(
     mjx_model: mjx.Model,
     data: mjx.Data,
     n_steps: int,
-    trace_every: int = 1,
-    pelvis_body: int = 1,
-    torso_body: int = 4,
+    trace_every: int,
+    pelvis_body: int,
+    torso_body: int,
 ) -> tuple[mjx.Data, dict[str, jax.Array]]:
     """Steps a batch of states ``n_steps`` times under fixed controls, inside one ``lax.scan``.
 
