@@ -41,15 +41,129 @@ class SimConfig:
             )
 
 
+COMMAND_BASES = ("measured", "target")
+KEEP_TARGETS = ("hold", "measured")
+
+
+def _check_range(where: str, name: str, value: float, lo: float, hi: float, unit: str = "") -> None:
+    if not lo <= value <= hi:
+        raise ConfigError(f"{where}.{name} must be in [{lo}, {hi}]{unit}, got {value}")
+
+
+def _check_positive(where: str, name: str, value: float) -> None:
+    if not value > 0:
+        raise ConfigError(f"{where}.{name} must be > 0, got {value}")
+
+
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
-    """Environment batch."""
+    """The low-level environment (Sec. 3.6): commands, episodes, goals and the fall rule."""
 
     num_envs: int = 256  # episodes stepped in parallel
+    control_hz: float = 2.0  # action rate (Sec. 3.6.5); one env step lasts 1 / control_hz
+    step_fraction: float = 0.05  # joint change per increase/decrease, of its range (Sec. 3.6.1)
+    # The angle a change is applied to: the joint's "measured" angle (Sec. 3.6.5) or its previous
+    # servo "target".
+    command_base: str = "measured"
+    # What a kept joint's target does: "hold" its previous target, or reset to the "measured"
+    # angle (a variant that lets servo sag compound; see the README).
+    keep_target: str = "hold"
+    history: int = 10  # past actions in the state (Sec. 3.6.2)
+    episode_seconds: float = 600.0  # time limit: the paper's 10-minute episode
+    goal_square: float = 20.0  # m, side of the square goals are drawn on, centred on the start
+    goal_min_distance: float = 1.0  # m, goals are at least this far from the start
+    goal_radius: float = 0.5  # m, pelvis within this ground distance of the goal reaches it
+    fall_pelvis_z: float = 0.6  # m, a pelvis below this height has fallen
+    fall_tilt_deg: float = 60.0  # a torso tilted further than this from upright has fallen
+    contact_height: float = 0.005  # m, a sole corner at or below this height touches the floor
+    contact_force: float = 1.0  # N, a foot with more normal force than this is in contact
 
     def validate(self, where: str) -> None:
         if self.num_envs < 1:
             raise ConfigError(f"{where}.num_envs must be >= 1, got {self.num_envs}")
+        _check_range(where, "control_hz", self.control_hz, 0.1, 200.0, " Hz")
+        _check_range(where, "step_fraction", self.step_fraction, 1e-4, 1.0)
+        if self.command_base not in COMMAND_BASES:
+            raise ConfigError(
+                f"{where}.command_base must be one of {list(COMMAND_BASES)},"
+                f" got {self.command_base!r}"
+            )
+        if self.keep_target not in KEEP_TARGETS:
+            raise ConfigError(
+                f"{where}.keep_target must be one of {list(KEEP_TARGETS)}, got {self.keep_target!r}"
+            )
+        if not 0 <= self.history <= 100:
+            raise ConfigError(f"{where}.history must be in [0, 100], got {self.history}")
+        if self.episode_seconds < 1.0 / self.control_hz:
+            raise ConfigError(
+                f"{where}.episode_seconds must be at least one command period"
+                f" ({1.0 / self.control_hz} s), got {self.episode_seconds}"
+            )
+        _check_positive(where, "goal_square", self.goal_square)
+        _check_range(
+            where, "goal_min_distance", self.goal_min_distance, 0.0, 0.45 * self.goal_square, " m"
+        )
+        _check_positive(where, "goal_radius", self.goal_radius)
+        _check_range(where, "fall_pelvis_z", self.fall_pelvis_z, 0.0, 0.9, " m")
+        _check_range(where, "fall_tilt_deg", self.fall_tilt_deg, 1.0, 180.0, " deg")
+        _check_range(where, "contact_height", self.contact_height, 0.0, 0.05, " m")
+        _check_range(where, "contact_force", self.contact_force, 0.0, 1000.0, " N")
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardConfig:
+    """The low-level reward (Sec. 3.6.6, Eq. 10-16); the defaults are the paper's values.
+
+    Each term is clipped to its range (time [0, time_start], distance [-distance, distance],
+    angle [angle / 2, angle], the others [0, weight]), so the best total is ``max_total``; a fall
+    gets ``-max_total``, and the total is scaled by ``scale / max_total`` (Sec. 3.6.6: +-0.25).
+    """
+
+    time_start: float = 60.0  # Eq. 10: 60 - 0.1 t
+    time_rate: float = 0.1  # per second of episode time
+    distance: float = 15.0  # Eq. 11
+    angle: float = 15.0  # Eq. 12
+    gradual: float = 15.0  # Eq. 13: 15 - N
+    stability: float = 15.0  # Eq. 14
+    joint_angle: float = 15.0  # Eq. 15
+    joint_torque: float = 15.0  # Eq. 16
+    # Eq. 15 thresholds: a joint within this fraction of its range from either limit is penalised,
+    # linearly from 0 at the threshold to 1 at the limit (threshold size = margin * range).
+    angle_margin: float = 0.1
+    # Eq. 16 thresholds: a torque above (1 - margin) of the effort limit is penalised, linearly
+    # from 0 at the threshold to 1 at the limit.
+    torque_margin: float = 0.2
+    scale: float = 0.25  # the scaled reward spans [-scale, +scale]
+
+    @property
+    def max_total(self) -> float:
+        return (
+            self.time_start
+            + self.distance
+            + self.angle
+            + self.gradual
+            + self.stability
+            + self.joint_angle
+            + self.joint_torque
+        )
+
+    def validate(self, where: str) -> None:
+        for name in (
+            "time_start",
+            "distance",
+            "angle",
+            "gradual",
+            "stability",
+            "joint_angle",
+            "joint_torque",
+        ):
+            _check_range(where, name, getattr(self, name), 0.0, 1e4)
+        _check_range(where, "time_rate", self.time_rate, 0.0, 1e3)
+        _check_range(where, "angle_margin", self.angle_margin, 1e-3, 0.5)
+        _check_range(where, "torque_margin", self.torque_margin, 1e-3, 1.0)
+        _check_range(where, "scale", self.scale, 1e-6, 1e3)
+        if self.max_total <= 0:
+            raise ConfigError(f"{where}: the reward weights must not all be 0")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,6 +189,7 @@ class Config:
     phase: str = "low_level"
     seed: int = 0
     env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
+    reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
     sim: SimConfig = dataclasses.field(default_factory=SimConfig)
     demo: DemoConfig = dataclasses.field(default_factory=DemoConfig)
 

@@ -54,23 +54,26 @@ def perturbed_stand(
     )
 
 
+def jittered_state(mjx_model, qpos0, ctrl0, qpos_adr, joint_range, key, joint_noise) -> mjx.Data:
+    """One state: ``qpos0`` with the angles at ``qpos_adr`` jittered uniformly by up to
+    ``joint_noise`` and clipped to ``joint_range`` (J, 2), controls ``ctrl0``, after
+    ``mjx.forward``. Unbatched and pure: the env's reset and ``jittered_batch`` share it."""
+    noise = jax.random.uniform(key, (qpos_adr.shape[0],), minval=-1.0, maxval=1.0)
+    angles = jnp.clip(qpos0[qpos_adr] + joint_noise * noise, joint_range[:, 0], joint_range[:, 1])
+    data = mjx.make_data(mjx_model).replace(qpos=qpos0.at[qpos_adr].set(angles), ctrl=ctrl0)
+    return mjx.forward(mjx_model, data)
+
+
 @functools.partial(jax.jit, static_argnames=("batch",))
 def jittered_batch(mjx_model, qpos0, ctrl0, qpos_adr, joint_range, key, joint_noise, batch):
-    """``batch`` copies of ``qpos0``, the angles at ``qpos_adr`` jittered uniformly by up to
-    ``joint_noise`` and clipped to ``joint_range`` (J, 2), with controls ``ctrl0``, after
-    ``mjx.forward``.
+    """``batch`` independent ``jittered_state`` draws, with a leading batch axis.
 
     Model-agnostic: ``perturbed_stand`` calls it for Atlas, the benchmark for the MJX humanoid.
     """
-    noise = jax.random.uniform(key, (batch, qpos_adr.shape[0]), minval=-1.0, maxval=1.0)
-    angles = jnp.clip(qpos0[qpos_adr] + joint_noise * noise, joint_range[:, 0], joint_range[:, 1])
-    qpos = jnp.tile(qpos0, (batch, 1)).at[:, qpos_adr].set(angles)
-
-    def one(q):
-        data = mjx.make_data(mjx_model).replace(qpos=q, ctrl=ctrl0)
-        return mjx.forward(mjx_model, data)
-
-    return jax.vmap(one)(qpos)
+    keys = jax.random.split(key, batch)
+    return jax.vmap(jittered_state, in_axes=(None, None, None, None, None, 0, None))(
+        mjx_model, qpos0, ctrl0, qpos_adr, joint_range, keys, joint_noise
+    )
 
 
 @functools.partial(jax.jit, static_argnames=("n_steps", "trace_every", "pelvis_body", "torso_body"))

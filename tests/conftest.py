@@ -101,3 +101,26 @@ def chunked_rollout(tiny_config, mj_model, mjx_model, atlas_tables):
         return trace, times, start_z, start_up
 
     return run
+
+
+@pytest.fixture(scope="session")
+def low_env(tiny_config, mj_model, mjx_model):
+    """The low-level env on the tiny config, and its reset and step jitted batched and unbatched.
+
+    Every env test shares these four compiled programs.
+    """
+    import types
+
+    import jax
+
+    from mjxwalk.env.low_level import LowLevelEnv
+
+    env = LowLevelEnv(tiny_config, mj_model, mjx_model)
+    return types.SimpleNamespace(
+        env=env,
+        batch=tiny_config.env.num_envs,
+        reset=jax.jit(jax.vmap(env.reset)),
+        step=jax.jit(jax.vmap(env.step)),
+        reset1=jax.jit(env.reset),
+        step1=jax.jit(env.step),
+    )

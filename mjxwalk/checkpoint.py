@@ -1,0 +1,255 @@
+"""Saving and restoring the training state with orbax, with one-line errors for the user.
+
+The state is any pytree of arrays (flax struct dataclasses, dicts, tuples) with leaves of any
+dtype, PRNG keys included (raw ``uint32`` keys, or typed keys, which orbax records as such).
+A restored state is bit-identical to the saved one, dtypes included; every array leaf comes back
+as a ``jax.Array`` on the default device and Python scalars as Python scalars.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+from mjxwalk.cli import UserError
+
+# Orbax keeps a single saved item in this sub-folder of each step's folder.
+_ITEM = "default"
+_REASON_CHARS = 160
+
+
+class Checkpoints:
+    """The checkpoints of one run: one folder per saved step, keeping the newest ``keep``.
+
+    Args:
+        directory: Where the step folders live (created unless ``read_only``).
+        keep: How many of the newest checkpoints to keep; older ones are deleted after each save.
+        read_only: Only restore (evaluation, playback): a missing folder is an error rather than
+            created, and ``save`` refuses.
+    """
+
+    def __init__(self, directory: str | Path, keep: int = 3, *, read_only: bool = False):
+        if keep < 1:
+            raise ValueError(f"keep must be >= 1, got {keep}")
+        # Orbax resolves paths itself; an absolute one keeps messages unambiguous.
+        self.directory = Path(directory).absolute()
+        self.read_only = read_only
+        if read_only and not self.directory.is_dir():
+            raise UserError(f"no checkpoints in {self.directory} (no such folder)")
+        options = ocp.CheckpointManagerOptions(
+            max_to_keep=None if read_only else keep, create=not read_only, read_only=read_only
+        )
+        # The handler is named so that a fresh manager can read a step's metadata (shapes,
+        # dtypes) before restoring; without it orbax only learns the item type from the save.
+        self._manager = ocp.CheckpointManager(
+            self.directory, options=options, item_handlers=ocp.StandardCheckpointHandler()
+        )
+
+    def save(self, step: int, state: Any, *, wait: bool = True) -> bool:
+        """Saves ``state`` as checkpoint ``step`` and drops the oldest beyond ``keep``.
+
+        Saving a step that is already saved is skipped and returns False: a step's checkpoint is
+        written once and never replaced, because replacing means deleting first, and a crash in
+        between would lose it (a trainer that saves on a schedule and again on exit may well hit
+        the same step twice, from the same state).
+
+        Args:
+            step: The training step (number of updates) the state belongs to.
+            state: The pytree to save.
+            wait: Block until the files are written. With False, only the copy of the arrays off
+                the device happens now; the writing goes on in the background, and the next
+                ``save``, ``restore`` or ``close`` waits for it.
+
+        Returns:
+            Whether a checkpoint was written.
+
+        Raises:
+            UserError: The checkpoints are read-only, or ``step`` is older than the newest
+                checkpoint (orbax would silently drop it, losing the training since).
+            ValueError: ``state`` has an array with no elements, which orbax cannot save.
+        """
+        step = int(step)
+        if self.read_only:
+            raise UserError(f"cannot save checkpoint {step}: {self.directory} was opened read-only")
+        latest = self.latest_step()
+        if latest is not None and step <= latest:
+            if step in self.all_steps():
+                return False
+            raise UserError(
+                f"cannot save checkpoint {step} in {self.directory}: it already holds the newer "
+                f"checkpoint {latest}; resume from the latest one or use a new run folder"
+            )
+        _check_savable(state)
+        saved = self._manager.save(step, args=ocp.args.StandardSave(state))
+        if wait:
+            self._manager.wait_until_finished()
+        return bool(saved)
+
+    def latest_step(self) -> int | None:
+        """The newest saved step, or None when there is none."""
+        return self._manager.latest_step()
+
+    def all_steps(self) -> list[int]:
+        """The saved steps, oldest first."""
+        return sorted(self._manager.all_steps())
+
+    def restore(self, template: Any, step: int | None = None) -> Any:
+        """Reads a checkpoint back into the structure of ``template``.
+
+        Args:
+            template: A pytree like the saved one: real arrays (e.g. a freshly initialised state)
+                or ``jax.ShapeDtypeStruct`` leaves (e.g. from ``jax.eval_shape``). Only its
+                structure, shapes and dtypes are used.
+            step: The step to restore; the newest when None.
+
+        Returns:
+            The restored pytree.
+
+        Raises:
+            UserError: There are no checkpoints, ``step`` is not among them, or the checkpoint
+                cannot be read into ``template`` (damaged files, another structure, shape or
+                dtype).
+        """
+        self._manager.wait_until_finished()
+        steps = self.all_steps()
+        if not steps:
+            raise UserError(f"no checkpoints in {self.directory}")
+        if step is None:
+            step = steps[-1]
+        elif step not in steps:
+            raise UserError(
+                f"checkpoint step {step} not found in {self.directory} "
+                f"(available: {', '.join(map(str, steps))})"
+            )
+        # Orbax's own message for a missing item folder talks about Composite arguments.
+        if not (self.directory / str(step) / _ITEM).is_dir():
+            raise UserError(
+                f"checkpoint {step} in {self.directory} cannot be restored: its data folder "
+                f"{_ITEM}/ is missing"
+            )
+        abstract = jax.tree.map(_abstract_leaf, template)
+        problem = None
+        try:
+            # Comparing against the stored metadata first names the leaf that differs, and keeps
+            # orbax from starting reads it would abandon.
+            metadata = self._manager.item_metadata(step)
+            if metadata is not None:
+                problem = _layout_problem(_stored_tree(metadata), template)
+            if problem is None:
+                return self._manager.restore(step, args=ocp.args.StandardRestore(abstract))
+        except (ValueError, KeyError, TypeError, IndexError, OSError) as err:
+            # JSON and tensorstore read errors are ValueErrors, missing files OSErrors, and a
+            # structure that does not match raises ValueError or KeyError.
+            raise UserError(
+                f"checkpoint {step} in {self.directory} cannot be restored: {_short_reason(err)}"
+            ) from err
+        raise UserError(f"checkpoint {step} in {self.directory} cannot be restored: {problem}")
+
+    def close(self) -> None:
+        """Waits for any background write and releases orbax's threads."""
+        self._manager.wait_until_finished()
+        self._manager.close()
+
+    def __enter__(self) -> Checkpoints:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+
+def _check_savable(state: Any) -> None:
+    """Refuses what orbax cannot save before it starts, so no half-written step is left behind.
+
+    Raises:
+        ValueError: A leaf is an array with no elements (orbax refuses those).
+    """
+    leaves, _ = jax.tree_util.tree_flatten_with_path(state)
+    empty = [jax.tree_util.keystr(path) for path, leaf in leaves if getattr(leaf, "size", 1) == 0]
+    if empty:
+        raise ValueError(f"cannot checkpoint arrays with no elements: {', '.join(empty)}")
+
+
+def _stored_tree(metadata: Any) -> Any:
+    """The tree of per-leaf metadata (shape, dtype) inside orbax's item metadata."""
+    return getattr(metadata, "tree", metadata)
+
+
+def _leaf_name(path: tuple) -> str:
+    """A leaf's dotted name, as orbax names it on disk (``inner.weights``, ``buffers.pair.0``)."""
+    parts = []
+    for key in path:
+        for attribute in ("name", "key", "idx"):  # GetAttrKey, DictKey, SequenceKey
+            if hasattr(key, attribute):
+                parts.append(str(getattr(key, attribute)))
+                break
+        else:
+            parts.append(str(key))
+    return ".".join(parts)
+
+
+def _leaf_layout(leaf: Any) -> str | None:
+    """``dtype[shape]`` as stored, or None for a Python scalar (stored without an array dtype)."""
+    if isinstance(leaf, bool | int | float | complex):
+        return None
+    shape, dtype = tuple(leaf.shape), leaf.dtype
+    if jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
+        # Typed keys are stored as their raw uint32 data.
+        raw = jax.eval_shape(jax.random.key_data, jax.ShapeDtypeStruct(shape, dtype))
+        shape, dtype = raw.shape, raw.dtype
+    return f"{np.dtype(dtype).name}[{','.join(map(str, shape))}]"
+
+
+def _layout_problem(stored: Any, template: Any) -> str | None:
+    """How the stored tree and the template differ in leaves, shapes or dtypes; None if not."""
+    stored_leaves = dict(
+        (_leaf_name(path), leaf) for path, leaf in jax.tree_util.tree_flatten_with_path(stored)[0]
+    )
+    wanted = dict(
+        (_leaf_name(path), leaf) for path, leaf in jax.tree_util.tree_flatten_with_path(template)[0]
+    )
+    problems = [f"{name} is missing from it" for name in sorted(set(wanted) - set(stored_leaves))]
+    problems += [
+        f"it holds {name}, which the state does not have"
+        for name in sorted(set(stored_leaves) - set(wanted))
+    ]
+    for name in sorted(set(wanted) & set(stored_leaves)):
+        want = _leaf_layout(wanted[name])
+        have = None if want is None else _leaf_layout(stored_leaves[name])
+        if want != have:
+            problems.append(f"{name} is {have} in it but {want} in the state")
+    if not problems:
+        return None
+    more = f" (and {len(problems) - 1} more differences)" if len(problems) > 1 else ""
+    return problems[0] + more
+
+
+def _abstract_leaf(leaf: Any) -> Any:
+    """A leaf as orbax's restore template: shape, dtype and a device for every array.
+
+    Without a sharding orbax would hand back numpy arrays, so abstract leaves without one are
+    placed on the default device.
+    """
+    abstract = ocp.utils.to_shape_dtype_struct(leaf)
+    if isinstance(abstract, jax.ShapeDtypeStruct) and abstract.sharding is None:
+        device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+        abstract = jax.ShapeDtypeStruct(abstract.shape, abstract.dtype, sharding=device)
+    return abstract
+
+
+def _short_reason(err: BaseException) -> str:
+    """The first line of an error, without tensorstore's spec dump, cut to a readable length."""
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    text = lines[0] if lines else ""
+    if text.endswith(":") and len(lines) > 1:
+        # "... tree structures do not match:" says which key only on the next line.
+        text = f"{text} {lines[1]}"
+    text = text.split(" [tensorstore_spec", 1)[0]
+    if not text:
+        text = type(err).__name__
+    if len(text) > _REASON_CHARS:
+        text = text[: _REASON_CHARS - 3] + "..."
+    return text

@@ -1,0 +1,1 @@
+"""The walking environments: pure, unbatched ``reset``/``step`` functions over pytree states."""

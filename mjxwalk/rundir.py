@@ -1,0 +1,216 @@
+"""The run folder: where one training run keeps its config, logs and checkpoints.
+
+Layout::
+
+    runs/<phase>-s<seed>-<YYYYmmdd-HHMMSS>/
+        config.yaml      the resolved config the run was started with
+        metrics.jsonl    one JSON object per logged update
+        episodes.jsonl   one JSON object per finished episode
+        checkpoints/     orbax checkpoints, one folder per saved step
+        tb/              TensorBoard event files
+
+Safety rules, so that nothing a user has is lost without being asked:
+
+* A new run never writes into a folder that already holds something; the user has to choose
+  ``--resume`` (continue it) or ``--overwrite`` (replace it).
+* ``--overwrite`` moves the old folder aside to ``<folder>.old-<YYYYmmdd-HHMMSS>`` and never deletes
+  it; removing that copy is left to the user.
+* ``--resume`` needs the folder's ``config.yaml`` and leaves it as it is: the saved config is the
+  record of how the run began, and the caller compares it with the new one (``config_mismatch``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import os
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mjxwalk.cli import UserError
+
+_STAMP = "%Y%m%d-%H%M%S"
+
+
+@dataclasses.dataclass(frozen=True)
+class RunDir:
+    """The paths of one run folder; only ``root`` is stored, the rest follow from it."""
+
+    root: Path
+
+    @property
+    def config_path(self) -> Path:
+        return self.root / "config.yaml"
+
+    @property
+    def metrics_path(self) -> Path:
+        return self.root / "metrics.jsonl"
+
+    @property
+    def episodes_path(self) -> Path:
+        return self.root / "episodes.jsonl"
+
+    @property
+    def checkpoints_dir(self) -> Path:
+        return self.root / "checkpoints"
+
+    @property
+    def tb_dir(self) -> Path:
+        return self.root / "tb"
+
+
+def default_run_dir(
+    phase: str, seed: int, now: datetime.datetime | None = None, *, base: str | Path = "runs"
+) -> Path:
+    """The folder a run gets when none is given: ``runs/<phase>-s<seed>-<YYYYmmdd-HHMMSS>``.
+
+    Args:
+        phase: The config's training phase.
+        seed: The config's seed.
+        now: The start time; the current local time when None.
+        base: The folder that holds all runs.
+
+    Returns:
+        The run folder's path (not created).
+    """
+    now = now if now is not None else datetime.datetime.now()
+    return Path(base) / f"{phase}-s{seed}-{now.strftime(_STAMP)}"
+
+
+def prepare(
+    path: str | Path,
+    *,
+    resume: bool,
+    overwrite: bool,
+    config_dict: dict,
+    now: datetime.datetime | None = None,
+) -> RunDir:
+    """Checks the safety rules for a run folder and sets it up.
+
+    A new run (``resume=False``) gets a fresh folder holding ``config.yaml`` (``config_dict`` as
+    YAML). A resumed run gets its folder back untouched; read its config with ``saved_config``.
+    Nothing on disk is changed when a ``UserError`` is raised.
+
+    Args:
+        path: The run folder.
+        resume: Continue the run in ``path``, which must hold a ``config.yaml``.
+        overwrite: Start afresh even if ``path`` holds something: the old folder is renamed to
+            ``<path>.old-<YYYYmmdd-HHMMSS>``, never deleted.
+        config_dict: The resolved config, as plain data (``config.to_dict``).
+        now: The time for the moved-aside folder's name; the current local time when None.
+
+    Returns:
+        The run folder's paths.
+
+    Raises:
+        UserError: The flags conflict, or the folder does not fit them.
+    """
+    root = Path(path)
+    if resume and overwrite:
+        raise UserError("--resume and --overwrite cannot be used together")
+    if resume:
+        if not root.is_dir():
+            raise UserError(f"cannot resume {root}: no such folder")
+        run = RunDir(root)
+        if not run.config_path.is_file():
+            raise UserError(
+                f"cannot resume {root}: it has no config.yaml, so it is not a run folder"
+            )
+        return run
+
+    if root.exists() and not root.is_dir():
+        raise UserError(f"run folder {root} exists and is not a folder")
+    if root.is_dir() and any(root.iterdir()):
+        if not overwrite:
+            raise UserError(
+                f"run folder {root} already exists; pass --resume to continue it or --overwrite "
+                "to replace it"
+            )
+        root.rename(_aside_name(root, now if now is not None else datetime.datetime.now()))
+    root.mkdir(parents=True, exist_ok=True)
+    run = RunDir(root)
+    write_config(run, config_dict)
+    return run
+
+
+def _aside_name(root: Path, now: datetime.datetime) -> Path:
+    """A free ``<root>.old-<stamp>[-n]`` name; the counter covers two overwrites in one second."""
+    base = root.with_name(f"{root.name}.old-{now.strftime(_STAMP)}")
+    candidate, n = base, 1
+    while candidate.exists():
+        candidate = base.with_name(f"{base.name}-{n}")
+        n += 1
+    return candidate
+
+
+def write_config(run: RunDir, config_dict: dict) -> None:
+    """Writes ``config.yaml``, through a temporary file so a crash never leaves half of one."""
+    text = yaml.safe_dump(_plain(config_dict), sort_keys=False)
+    tmp = run.config_path.with_name(run.config_path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, run.config_path)
+
+
+def saved_config(run: RunDir | str | Path) -> dict:
+    """The config a run folder was started with.
+
+    Args:
+        run: The run folder, or its paths.
+
+    Returns:
+        The mapping stored in its ``config.yaml``.
+
+    Raises:
+        UserError: The file is missing, is not YAML or does not hold a mapping.
+    """
+    path = run.config_path if isinstance(run, RunDir) else RunDir(Path(run)).config_path
+    if not path.is_file():
+        raise UserError(f"{path} not found")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError:
+        raise UserError(f"{path} is not valid YAML") from None
+    if not isinstance(raw, dict):
+        raise UserError(f"{path} must hold a mapping at the top level")
+    return raw
+
+
+def config_mismatch(saved: dict, new: dict) -> list[str]:
+    """The dotted keys whose values differ between two config mappings.
+
+    A key present on one side only counts as differing. Tuples and lists compare equal when their
+    items do (YAML has only lists), and ``True`` differs from ``1``.
+
+    Args:
+        saved: The config a run was started with.
+        new: The config it is being resumed with.
+
+    Returns:
+        The differing keys, sorted, e.g. ``["env.num_envs", "seed"]``; empty when they agree.
+    """
+    out: list[str] = []
+    _diff(_plain(saved), _plain(new), "", out)
+    return sorted(out)
+
+
+def _diff(a: Any, b: Any, prefix: str, out: list[str]) -> None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in set(a) | set(b):
+            dotted = f"{prefix}.{key}" if prefix else str(key)
+            if key not in a or key not in b:
+                out.append(dotted)
+            else:
+                _diff(a[key], b[key], dotted, out)
+    elif a != b or isinstance(a, bool) != isinstance(b, bool):
+        out.append(prefix)
+
+
+def _plain(value: Any) -> Any:
+    """Tuples to lists, recursively: ``yaml.safe_dump`` refuses tuples."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value

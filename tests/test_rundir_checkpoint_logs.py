@@ -1,0 +1,589 @@
+"""Run folders, checkpoints and logs: the safety rules, bit-identical restores, one-line errors."""
+
+from __future__ import annotations
+
+import datetime
+import gc
+import io
+import json
+import math
+import os
+import signal
+import struct
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import yaml
+from flax import struct as flax_struct
+
+from mjxwalk import config as config_lib
+from mjxwalk import rundir as rundir_lib
+from mjxwalk.checkpoint import Checkpoints
+from mjxwalk.cli import UserError
+from mjxwalk.metrics_log import (
+    JsonlWriter,
+    Progress,
+    StopSignal,
+    TensorBoardWriter,
+    read_jsonl,
+    tag_for,
+    to_jsonable,
+)
+
+NOW = datetime.datetime(2025, 3, 4, 5, 6, 7)
+
+
+def _snapshot(root: Path) -> dict[str, tuple[bytes, int]]:
+    """Every file under ``root`` with its bytes and modification time."""
+    return {
+        str(p.relative_to(root)): (p.read_bytes(), p.stat().st_mtime_ns)
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+def _one_line_error(excinfo) -> str:
+    message = str(excinfo.value)
+    assert message and "\n" not in message
+    return message
+
+
+# ---------------------------------------------------------------------------------------------
+# Run folders
+
+
+def test_default_run_dir():
+    assert rundir_lib.default_run_dir("low_level", 7, NOW) == Path(
+        "runs/low_level-s7-20250304-050607"
+    )
+    assert rundir_lib.default_run_dir("x", 0, NOW, base="/tmp/r") == Path(
+        "/tmp/r/x-s0-20250304-050607"
+    )
+
+
+def test_new_run_writes_config_and_resume_reads_it_back(tmp_path):
+    config_dict = config_lib.to_dict(config_lib.Config())
+    run = rundir_lib.prepare(
+        tmp_path / "run", resume=False, overwrite=False, config_dict=config_dict
+    )
+    assert run.root == tmp_path / "run"
+    assert run.config_path == run.root / "config.yaml"
+    assert run.metrics_path.name == "metrics.jsonl" and run.episodes_path.name == "episodes.jsonl"
+    assert run.checkpoints_dir.name == "checkpoints" and run.tb_dir.name == "tb"
+    assert sorted(p.name for p in run.root.iterdir()) == ["config.yaml"]
+    assert yaml.safe_load(run.config_path.read_text()) == config_dict
+    # The saved file loads as a config again.
+    assert config_lib.load(run.config_path) == config_lib.Config()
+
+    before = _snapshot(run.root)
+    resumed = rundir_lib.prepare(run.root, resume=True, overwrite=False, config_dict={"seed": 9})
+    assert resumed == run
+    assert _snapshot(run.root) == before  # resume leaves config.yaml as it was
+    assert rundir_lib.saved_config(resumed) == config_dict
+    assert rundir_lib.config_mismatch(rundir_lib.saved_config(run.root), config_dict) == []
+
+
+def test_an_empty_existing_folder_is_used(tmp_path):
+    (tmp_path / "run").mkdir()
+    run = rundir_lib.prepare(tmp_path / "run", resume=False, overwrite=False, config_dict={"a": 1})
+    assert rundir_lib.saved_config(run) == {"a": 1}
+
+
+def test_new_run_refuses_a_non_empty_folder_and_touches_nothing(tmp_path):
+    root = tmp_path / "run"
+    (root / "checkpoints" / "5").mkdir(parents=True)
+    (root / "metrics.jsonl").write_text('{"update": 1}\n')
+    (root / "checkpoints" / "5" / "data").write_bytes(b"\x00\x01\x02")
+    before = _snapshot(root)
+    time.sleep(0.01)  # so that any rewrite would show in the mtimes
+    with pytest.raises(UserError) as excinfo:
+        rundir_lib.prepare(root, resume=False, overwrite=False, config_dict={"a": 1})
+    assert _one_line_error(excinfo) == (
+        f"run folder {root} already exists; pass --resume to continue it or --overwrite to "
+        "replace it"
+    )
+    assert _snapshot(root) == before
+    assert not (root / "config.yaml").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_overwrite_moves_the_old_folder_aside(tmp_path):
+    root = tmp_path / "run"
+    rundir_lib.prepare(root, resume=False, overwrite=False, config_dict={"gen": 0})
+    (root / "metrics.jsonl").write_text('{"update": 1}\n')
+    before = _snapshot(root)
+
+    run = rundir_lib.prepare(root, resume=False, overwrite=True, config_dict={"gen": 1}, now=NOW)
+    aside = tmp_path / "run.old-20250304-050607"
+    assert _snapshot(aside) == before
+    assert sorted(p.name for p in run.root.iterdir()) == ["config.yaml"]
+    assert rundir_lib.saved_config(run) == {"gen": 1}
+
+    # A second overwrite in the same second gets its own name rather than replacing the first.
+    rundir_lib.prepare(root, resume=False, overwrite=True, config_dict={"gen": 2}, now=NOW)
+    assert rundir_lib.saved_config(tmp_path / "run.old-20250304-050607-1") == {"gen": 1}
+    assert _snapshot(aside) == before
+    assert rundir_lib.saved_config(root) == {"gen": 2}
+
+
+@pytest.mark.parametrize(
+    ("setup", "kwargs", "message"),
+    [
+        (None, {"resume": True}, "cannot resume {root}: no such folder"),
+        ("dir", {"resume": True}, "cannot resume {root}: it has no config.yaml"),
+        ("dir", {"resume": True, "overwrite": True}, "--resume and --overwrite cannot be used"),
+        ("file", {}, "run folder {root} exists and is not a folder"),
+    ],
+)
+def test_prepare_errors(tmp_path, setup, kwargs, message):
+    root = tmp_path / "run"
+    if setup == "dir":
+        root.mkdir()
+        (root / "notes.txt").write_text("mine")
+    elif setup == "file":
+        root.write_text("mine")
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    options = {"resume": False, "overwrite": False, **kwargs}
+    with pytest.raises(UserError) as excinfo:
+        rundir_lib.prepare(root, config_dict={"a": 1}, **options)
+    assert _one_line_error(excinfo).startswith(message.format(root=root))
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+
+
+def test_saved_config_errors(tmp_path):
+    with pytest.raises(UserError, match="config.yaml not found"):
+        rundir_lib.saved_config(tmp_path)
+    (tmp_path / "config.yaml").write_text("a: [1,\n")
+    with pytest.raises(UserError, match="is not valid YAML"):
+        rundir_lib.saved_config(tmp_path)
+    (tmp_path / "config.yaml").write_text("- 1\n")
+    with pytest.raises(UserError, match="must hold a mapping"):
+        rundir_lib.saved_config(tmp_path)
+
+
+def test_config_mismatch_lists_exactly_the_changed_keys():
+    default = config_lib.to_dict(config_lib.Config())
+    assert rundir_lib.config_mismatch(default, config_lib.to_dict(config_lib.Config())) == []
+    saved = {"seed": 0, "env": {"num_envs": 256}, "sim": {"contacts": "full", "noise": 0.02}}
+    new = {"seed": 1, "env": {"num_envs": 8}, "sim": {"noise": 0.02}, "demo": {"extra": 3}}
+    # seed and env.num_envs changed, sim.contacts is only in saved, demo only in new; sim.noise
+    # is equal and not listed.
+    assert rundir_lib.config_mismatch(saved, new) == [
+        "demo",
+        "env.num_envs",
+        "seed",
+        "sim.contacts",
+    ]
+    assert rundir_lib.config_mismatch({"a": {"b": 1}}, {"a": 1}) == ["a"]
+    assert rundir_lib.config_mismatch({"flag": True}, {"flag": 1}) == ["flag"]
+    assert rundir_lib.config_mismatch({"xs": (1, 2)}, {"xs": [1, 2]}) == []
+
+
+# ---------------------------------------------------------------------------------------------
+# Checkpoints
+
+
+@flax_struct.dataclass
+class _Inner:
+    weights: jax.Array
+    half: jax.Array
+    brain: jax.Array
+
+
+@flax_struct.dataclass
+class _State:
+    step: jax.Array
+    inner: _Inner
+    buffers: dict
+    key: jax.Array
+    name: str = flax_struct.field(pytree_node=False, default="atlas")
+
+
+def _state(seed: int) -> _State:
+    rng = np.random.default_rng(seed)
+    weights = rng.standard_normal((3, 4)).astype(np.float32)
+    weights[0, :3] = [np.nan, -0.0, np.inf]  # bit patterns that == would not check
+    return _State(
+        step=jnp.int32(seed),
+        inner=_Inner(
+            weights=jnp.asarray(weights),
+            half=jnp.asarray(rng.standard_normal(5), dtype=jnp.float16),
+            brain=jnp.asarray(rng.standard_normal(5), dtype=jnp.bfloat16),
+        ),
+        buffers={
+            "actions": jnp.asarray(rng.integers(0, 2**32, size=(2, 6), dtype=np.uint32)),
+            "done": jnp.asarray(rng.random(6) > 0.5),
+            "small": jnp.asarray(rng.integers(-128, 128, size=6), dtype=jnp.int8),
+            "host": rng.integers(0, 2**16, size=4, dtype=np.uint16),
+            "pair": (jnp.float32(seed + 0.5), jnp.full((2, 1), seed, jnp.int32)),
+        },
+        key=jax.random.PRNGKey(seed),
+    )
+
+
+def _assert_bit_identical(restored, expected):
+    assert jax.tree.structure(restored) == jax.tree.structure(expected)
+    for got, want in zip(jax.tree.leaves(restored), jax.tree.leaves(expected), strict=True):
+        got, want = np.asarray(got), np.asarray(want)
+        assert got.dtype == want.dtype and got.shape == want.shape
+        assert got.tobytes() == want.tobytes()
+
+
+def _saved(directory: Path, steps=(1,), keep: int = 3) -> None:
+    with Checkpoints(directory, keep=keep) as ckpt:
+        for step in steps:
+            assert ckpt.save(step, _state(step))
+
+
+def test_checkpoint_round_trip_is_bit_identical(tmp_path):
+    state = _state(3)
+    with Checkpoints(tmp_path / "ckpt", keep=2) as ckpt:
+        assert ckpt.latest_step() is None and ckpt.all_steps() == []
+        assert ckpt.save(3, state)
+        # Both kinds of template: real arrays, and the abstract one jax.eval_shape gives.
+        for template in (_state(0), jax.eval_shape(lambda: _state(0))):
+            restored = ckpt.restore(template)
+            _assert_bit_identical(restored, state)
+            assert isinstance(restored.buffers["host"], jax.Array)
+            assert restored.key.dtype == jnp.uint32
+            assert restored.name == "atlas"
+
+
+def test_empty_arrays_are_refused_before_anything_is_written(tmp_path):
+    with Checkpoints(tmp_path / "ckpt") as ckpt:
+        with pytest.raises(ValueError, match=r"no elements: \['b'\]\[1\]"):
+            ckpt.save(1, {"a": jnp.ones(2), "b": (jnp.ones(1), jnp.zeros((0, 3)))})
+        assert ckpt.all_steps() == []
+    assert list((tmp_path / "ckpt").iterdir()) == []
+
+
+def test_typed_prng_keys_round_trip(tmp_path):
+    state = {"key": jax.random.split(jax.random.key(4), 3), "x": jnp.arange(3)}
+    with Checkpoints(tmp_path / "ckpt") as ckpt:
+        ckpt.save(1, state)
+        restored = ckpt.restore(jax.eval_shape(lambda: state))
+    assert jax.dtypes.issubdtype(restored["key"].dtype, jax.dtypes.prng_key)
+    np.testing.assert_array_equal(
+        jax.random.key_data(restored["key"]), jax.random.key_data(state["key"])
+    )
+
+
+def test_keeps_the_last_n_and_restores_any_of_them(tmp_path):
+    directory = tmp_path / "ckpt"
+    with Checkpoints(directory, keep=2) as ckpt:
+        for step in (10, 20, 30, 40):
+            assert ckpt.save(step, _state(step), wait=step != 40)
+        ckpt.close()
+    with Checkpoints(directory, keep=2) as ckpt:
+        assert ckpt.all_steps() == [30, 40] and ckpt.latest_step() == 40
+        assert sorted(p.name for p in directory.iterdir() if p.is_dir()) == ["30", "40"]
+        _assert_bit_identical(ckpt.restore(_state(0)), _state(40))
+        _assert_bit_identical(ckpt.restore(_state(0), step=30), _state(30))
+
+        # Saving a step again is skipped and keeps the first save.
+        assert ckpt.save(40, _state(99)) is False
+        _assert_bit_identical(ckpt.restore(_state(0), step=40), _state(40))
+        with pytest.raises(UserError) as excinfo:
+            ckpt.save(35, _state(35))
+        assert "already holds the newer checkpoint 40" in _one_line_error(excinfo)
+        assert ckpt.all_steps() == [30, 40]
+
+
+def test_restore_errors_are_one_line(tmp_path):
+    directory = tmp_path / "ckpt"
+    with Checkpoints(directory) as ckpt:
+        with pytest.raises(UserError) as excinfo:
+            ckpt.restore(_state(0))
+        assert _one_line_error(excinfo) == f"no checkpoints in {directory}"
+        ckpt.save(5, _state(5))
+        ckpt.save(7, _state(7))
+        with pytest.raises(UserError) as excinfo:
+            ckpt.restore(_state(0), step=6)
+        assert _one_line_error(excinfo) == (
+            f"checkpoint step 6 not found in {directory} (available: 5, 7)"
+        )
+
+    missing = tmp_path / "nowhere"
+    with pytest.raises(UserError, match="no checkpoints in .*nowhere"):
+        Checkpoints(missing, read_only=True)
+    assert not missing.exists()
+    with Checkpoints(directory, read_only=True) as ckpt:
+        _assert_bit_identical(ckpt.restore(_state(0)), _state(7))
+        with pytest.raises(UserError, match="opened read-only"):
+            ckpt.save(8, _state(8))
+
+
+def _truncate(path: Path) -> None:
+    with path.open("r+b") as f:
+        f.truncate(max(path.stat().st_size // 2, 1) if path.stat().st_size > 1 else 0)
+
+
+def _corrupt_data_files(step_dir: Path) -> None:
+    chunks = [p for p in step_dir.rglob("*") if p.is_file() and p.parent.name == "d"]
+    assert chunks
+    for p in chunks:
+        _truncate(p)
+
+
+def _corrupt_manifests(step_dir: Path) -> None:
+    manifests = list(step_dir.rglob("manifest.ocdbt"))
+    assert manifests
+    for p in manifests:
+        _truncate(p)
+
+
+def _empty_every_file(step_dir: Path) -> None:
+    for p in step_dir.rglob("*"):
+        if p.is_file():
+            p.write_bytes(b"")
+
+
+def _delete_item(step_dir: Path) -> None:
+    import shutil
+
+    shutil.rmtree(step_dir / "default")
+
+
+# Orbax's background threads complain as they unwind from a failed read; that is not this test's
+# business, as long as the error that reaches the user is right.
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+@pytest.mark.filterwarnings("ignore:coroutine .* was never awaited:RuntimeWarning")
+@pytest.mark.parametrize(
+    "damage", [_corrupt_data_files, _corrupt_manifests, _empty_every_file, _delete_item]
+)
+def test_corrupted_checkpoint_is_a_user_error(tmp_path, damage):
+    directory = tmp_path / "ckpt"
+    _saved(directory, steps=(1,))
+    damage(directory / "1")
+    with Checkpoints(directory) as ckpt, pytest.raises(UserError) as excinfo:
+        ckpt.restore(_state(0))
+    message = _one_line_error(excinfo)
+    assert message.startswith(f"checkpoint 1 in {directory} cannot be restored: ")
+    assert len(message) < 300 and "tensorstore_spec" not in message
+    gc.collect()  # so orbax's leftovers are reported (and filtered) here, not in a later test
+
+
+def test_incompatible_template_is_a_user_error(tmp_path):
+    directory = tmp_path / "ckpt"
+    _saved(directory, steps=(2,))
+    wider = _state(0).replace(inner=_state(0).inner.replace(weights=jnp.zeros((3, 5))))
+    fewer = _state(0).replace(buffers={"actions": _state(0).buffers["actions"]})
+    more = _state(0).replace(buffers={**_state(0).buffers, "extra": jnp.zeros(2)})
+    narrower = _state(0).replace(buffers={**_state(0).buffers, "small": jnp.zeros(6, jnp.int16)})
+    cases = (
+        (wider, "inner.weights is float32[3,4] in it but float32[3,5] in the state"),
+        (fewer, "it holds buffers.done, which the state does not have (and 4 more differences)"),
+        (more, "buffers.extra is missing from it"),
+        (narrower, "buffers.small is int8[6] in it but int16[6] in the state"),
+    )
+    with Checkpoints(directory) as ckpt:
+        for template, reason in cases:
+            with pytest.raises(UserError) as excinfo:
+                ckpt.restore(template)
+            message = _one_line_error(excinfo)
+            assert message.startswith(f"checkpoint 2 in {directory} cannot be restored: ")
+            assert message.endswith(f"cannot be restored: {reason}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Logs
+
+
+def test_to_jsonable_turns_arrays_into_numbers_and_nan_into_null():
+    value = {
+        "f32": np.float32(1.5),
+        "i64": np.int64(7),
+        "flag": np.bool_(True),
+        "jax": jnp.array([1.0, jnp.nan, jnp.inf], dtype=jnp.float32),
+        "bf16": jnp.asarray(2.0, dtype=jnp.bfloat16),
+        "nested": {"xs": (np.uint32(4), -math.inf), 3: None},
+        "plain": [1, "a", 2.25],
+    }
+    assert to_jsonable(value) == {
+        "f32": 1.5,
+        "i64": 7,
+        "flag": True,
+        "jax": [1.0, None, None],
+        "bf16": 2.0,
+        "nested": {"xs": [4, None], "3": None},
+        "plain": [1, "a", 2.25],
+    }
+    assert type(to_jsonable(np.int32(3))) is int
+    with pytest.raises(TypeError, match="complex"):
+        to_jsonable(1j)
+
+
+def test_jsonl_writer_never_writes_nan(tmp_path):
+    path = tmp_path / "logs" / "metrics.jsonl"
+    with JsonlWriter(path) as writer:
+        writer.write({"update": np.int64(1), "loss": float("nan"), "q": jnp.float32(0.25)})
+        # Each line is on disk as soon as it is written.
+        assert path.read_text().count("\n") == 1
+        writer.write({"update": 2, "reward": {"upright": np.float64(np.inf)}})
+    text = path.read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    strict = [
+        json.loads(line, parse_constant=lambda c: pytest.fail(c)) for line in text.split("\n")[:-1]
+    ]
+    assert strict == [
+        {"update": 1, "loss": None, "q": 0.25},
+        {"update": 2, "reward": {"upright": None}},
+    ]
+
+    # A resumed run appends; a half-written line left by a killed process is ended and skipped.
+    with path.open("a") as f:
+        f.write('{"update": 3, "lo')
+    with JsonlWriter(path) as writer:
+        writer.write({"update": 4})
+    with pytest.warns(UserWarning, match="skipped 1 line.*line 3"):
+        records = read_jsonl(path)
+    assert [r["update"] for r in records] == [1, 2, 4]
+    with pytest.raises(UserError, match="not found"):
+        read_jsonl(tmp_path / "missing.jsonl")
+
+
+def test_tag_prefixes():
+    assert tag_for("loss") == "losses/loss"
+    assert tag_for("td_loss") == "losses/td_loss"
+    assert tag_for("q_mean") == "losses/q_mean"
+    assert tag_for("reward/upright") == "reward/upright"
+    assert tag_for("episode_reward") == "charts/episode_reward"
+    assert tag_for("epsilon") == "charts/epsilon"
+
+
+def _read_events(directory: Path) -> list[tuple[int, str, float]]:
+    """The scalars in TensorBoard event files (TFRecord framing: length, crc, data, crc)."""
+    from tensorboardX.proto import event_pb2
+
+    out = []
+    for path in sorted(directory.glob("events.out.tfevents.*")):
+        data, offset = path.read_bytes(), 0
+        while offset < len(data):
+            (length,) = struct.unpack("<Q", data[offset : offset + 8])
+            event = event_pb2.Event()
+            event.ParseFromString(data[offset + 12 : offset + 12 + length])
+            offset += 12 + length + 4
+            out += [(event.step, v.tag, v.simple_value) for v in event.summary.value]
+    return out
+
+
+def test_tensorboard_writer_writes_tagged_finite_scalars(tmp_path):
+    pytest.importorskip("tensorboardX")
+    with TensorBoardWriter(tmp_path / "tb") as tb:
+        assert tb.enabled
+        tb.scalars(
+            {
+                "loss": np.float32(0.5),
+                "epsilon": 0.1,
+                "reward": {"upright": jnp.float32(2.0)},
+                "skipped_nan": float("nan"),
+                "skipped_text": "x",
+                "skipped_vector": np.ones(3),
+            },
+            step=7,
+        )
+    events = _read_events(tmp_path / "tb")
+    assert sorted(events) == [
+        (7, "charts/epsilon", pytest.approx(0.1)),
+        (7, "losses/loss", 0.5),
+        (7, "reward/upright", 2.0),
+    ]
+
+
+def test_tensorboard_writer_without_tensorboardx_is_a_noop(tmp_path, monkeypatch, capsys):
+    from mjxwalk import metrics_log
+
+    monkeypatch.setitem(sys.modules, "tensorboardX", None)  # makes the import fail
+    monkeypatch.setattr(metrics_log, "_tensorboard_noted", False)
+    for _ in range(2):
+        tb = TensorBoardWriter(tmp_path / "tb")
+        assert not tb.enabled
+        tb.scalars({"loss": 1.0}, step=1)
+        tb.close()
+    assert capsys.readouterr().err.count("tensorboardX is not installed") == 1
+    assert not (tmp_path / "tb").exists()
+
+
+class _Clock:
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_progress_plain_lines(tmp_path):
+    out, clock = io.StringIO(), _Clock()
+    with Progress(100, stream=out, plain_every_s=10.0, clock=clock) as progress:
+        assert progress.plain  # a StringIO is not a terminal
+        progress.compile_done(31.25)
+        progress.compile_done(1.0)
+        progress.update({"update": 0, "env_steps": 0, "episodes": 0})
+        clock.now += 2.0
+        progress.update(  # held back: 2 s since the last line
+            {"update": 10, "env_steps": 2560, "episodes": 3, "episode_reward": 1.5}
+        )
+        clock.now += 8.0
+        progress.update(
+            {
+                "update": 50,
+                "env_steps": 12_800_000,
+                "episodes": 1234,
+                "episode_reward": np.float32(12.345),
+                "actions_before_fall": jnp.float32(45.6),
+            }
+        )
+        clock.now += 1.0
+        progress.update({"update": 60, "episode_reward": float("nan")})  # shown on close
+    lines = out.getvalue().splitlines()
+    assert lines[0] == "compiled in 31.2 s"
+    assert len(lines) == 4
+    assert lines[1].startswith("update 0/100 | env steps 0 | episodes 0 | updates/s - |")
+    # 50 updates and 12.8M steps in the 10 s since the first line.
+    assert lines[2] == (
+        "update 50/100 | env steps 12.8M | episodes 1.23k | updates/s 5 | env steps/s 1.28M | "
+        "mean episode reward 12.3 | actions before fall 45.6 | ETA 0:00:10"
+    )
+    assert lines[3].startswith("update 60/100 |") and "mean episode reward - |" in lines[3]
+
+
+def test_progress_rich_display_runs():
+    out = io.StringIO()
+    with Progress(10, stream=out, plain=False) as progress:
+        progress.compile_done(2.0)
+        for update in range(1, 11):
+            progress.update({"update": update, "env_steps": update * 256, "episode_reward": 0.5})
+    text = out.getvalue()
+    assert text.startswith("compiled in 2.0 s\nupdates ")
+    assert "10/10 | " in text and "updates/s | ETA 0:00:00" in text
+    assert "env steps 2.56k (" in text and "| reward 0.5 |" in text
+
+
+def test_stop_signal_sets_the_flag_and_restores_handlers(capfd):
+    before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    with StopSignal() as stop:
+        assert not stop.requested
+        os.kill(os.getpid(), signal.SIGTERM)
+        deadline = time.monotonic() + 5
+        while not stop.requested and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert stop.requested and stop.signal == signal.SIGTERM
+        os.kill(os.getpid(), signal.SIGTERM)  # a repeated SIGTERM changes nothing
+        time.sleep(0.05)
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
+    assert "SIGTERM: stopping after the current update" in capfd.readouterr().err
+
+
+def test_second_ctrl_c_raises():
+    with StopSignal(note=False) as stop:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        assert stop.requested
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
