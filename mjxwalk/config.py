@@ -8,6 +8,7 @@ print without a traceback.
 from __future__ import annotations
 
 import dataclasses
+import types
 import typing
 from pathlib import Path
 from typing import Any
@@ -59,7 +60,9 @@ def _check_positive(where: str, name: str, value: float) -> None:
 class EnvConfig:
     """The low-level environment (Sec. 3.6): commands, episodes, goals and the fall rule."""
 
-    num_envs: int = 256  # episodes stepped in parallel
+    # Episodes stepped in parallel, or "auto": AUTO_NUM_ENVS[backend] (a batch a laptop CPU steps
+    # in about a second per env step, and one that fills a GPU; see ``resolve``).
+    num_envs: int | str = "auto"
     control_hz: float = 2.0  # action rate (Sec. 3.6.5); one env step lasts 1 / control_hz
     step_fraction: float = 0.05  # joint change per increase/decrease, of its range (Sec. 3.6.1)
     # The angle a change is applied to: the joint's "measured" angle (Sec. 3.6.5) or its previous
@@ -79,8 +82,8 @@ class EnvConfig:
     contact_force: float = 1.0  # N, a foot with more normal force than this is in contact
 
     def validate(self, where: str) -> None:
-        if self.num_envs < 1:
-            raise ConfigError(f"{where}.num_envs must be >= 1, got {self.num_envs}")
+        if self.num_envs != "auto" and (isinstance(self.num_envs, str) or self.num_envs < 1):
+            raise ConfigError(f"{where}.num_envs must be >= 1 or 'auto', got {self.num_envs!r}")
         _check_range(where, "control_hz", self.control_hz, 0.1, 200.0, " Hz")
         _check_range(where, "step_fraction", self.step_fraction, 1e-4, 1.0)
         if self.command_base not in COMMAND_BASES:
@@ -166,20 +169,100 @@ class RewardConfig:
             raise ConfigError(f"{where}: the reward weights must not all be 0")
 
 
-@dataclasses.dataclass(frozen=True)
-class DemoConfig:
-    """The standing demo that ``mjxwalk.train`` runs until the trainer exists."""
+ACTIVATIONS = ("relu", "tanh", "elu", "gelu", "swish")
+OPTIMIZERS = ("sgd", "adam")
+UPDATE_MODES = ("replay", "paper")
 
-    seconds: float = 10.0  # simulated time
-    report_every_s: float = 1.0  # simulated time between progress lines
+
+@dataclasses.dataclass(frozen=True)
+class AgentConfig:
+    """The Q-network and its learning rule (Sec. 3.3.3, Eq. 5-7)."""
+
+    hidden: tuple[int, ...] = (256, 256)  # widths of the hidden layers
+    activation: str = "relu"
+    gamma: float = 0.5  # discount (the paper's value)
+    l1: float = 0.0  # Eq. 5 weight penalties, over the weights (kernels), not the biases
+    l2: float = 0.0
+    optimizer: str = "sgd"  # plain SGD at learning_rate is Eq. 7; "adam" is optional
+    learning_rate: float = 1e-3  # delta of Eq. 7
+    grad_clip: float = 0.0  # global-norm clip; 0 turns it off
+    # The acting parameters are a copy refreshed every this many updates: the vectorised form of
+    # the paper reloading its network at each simulation cycle (Sec. 3.6.7).
+    acting_refresh: int = 100
+    # A separate target network for Q(s', .) in the TD target, refreshed every this many updates;
+    # 0 means none: the target uses the current parameters, as the paper does.
+    target_refresh: int = 0
 
     def validate(self, where: str) -> None:
-        if self.seconds <= 0:
-            raise ConfigError(f"{where}.seconds must be > 0, got {self.seconds}")
-        if not 0 < self.report_every_s <= self.seconds:
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            raise ConfigError(f"{where}.hidden must be a non-empty list of widths >= 1")
+        if self.activation not in ACTIVATIONS:
             raise ConfigError(
-                f"{where}.report_every_s must be in (0, seconds], got {self.report_every_s}"
+                f"{where}.activation must be one of {list(ACTIVATIONS)}, got {self.activation!r}"
             )
+        _check_range(where, "gamma", self.gamma, 0.0, 1.0)
+        _check_range(where, "l1", self.l1, 0.0, 1.0)
+        _check_range(where, "l2", self.l2, 0.0, 1.0)
+        if self.optimizer not in OPTIMIZERS:
+            raise ConfigError(
+                f"{where}.optimizer must be one of {list(OPTIMIZERS)}, got {self.optimizer!r}"
+            )
+        _check_positive(where, "learning_rate", self.learning_rate)
+        _check_range(where, "grad_clip", self.grad_clip, 0.0, 1e6)
+        if self.acting_refresh < 1:
+            raise ConfigError(f"{where}.acting_refresh must be >= 1, got {self.acting_refresh}")
+        if self.target_refresh < 0:
+            raise ConfigError(f"{where}.target_refresh must be >= 0, got {self.target_refresh}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """The training loop: exploration, replay, and the host loop's budget and outputs."""
+
+    total_updates: int = 200_000  # the budget; reaching it saves a checkpoint and exits
+    # "replay": sample minibatches from a replay memory (Appendix A). "paper": no replay, one
+    # update per transition in arrival order, as the paper's network service did (Sec. 3.3.3.1).
+    mode: str = "replay"
+    iterations_per_chunk: int = 50  # act-store-update iterations per jitted chunk
+    updates_per_iteration: int = 1  # replay ratio: updates per batched env step
+    minibatch: int = 256
+    replay_capacity: int = 262_144  # transitions
+    min_replay: int = 4096  # transitions stored before updates begin
+    epsilon_start: float = 0.75  # the paper's run used 0.75 throughout (Sec. 3.6.4)
+    epsilon_end: float = 0.75
+    epsilon_decay_updates: int = 1
+    checkpoint_every: int = 20  # chunks between checkpoints
+    keep_checkpoints: int = 3
+    save_replay: bool = True  # leave the replay memory out of checkpoints when false
+    episodes_per_chunk: int = 1000  # cap on episodes.jsonl lines per chunk (a uniform sample)
+
+    def validate(self, where: str) -> None:
+        for name in (
+            "total_updates",
+            "iterations_per_chunk",
+            "updates_per_iteration",
+            "minibatch",
+            "replay_capacity",
+            "epsilon_decay_updates",
+            "checkpoint_every",
+            "keep_checkpoints",
+            "episodes_per_chunk",
+        ):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{where}.{name} must be >= 1, got {getattr(self, name)}")
+        if self.mode not in UPDATE_MODES:
+            raise ConfigError(
+                f"{where}.mode must be one of {list(UPDATE_MODES)}, got {self.mode!r}"
+            )
+        if self.min_replay < 0:
+            raise ConfigError(f"{where}.min_replay must be >= 0, got {self.min_replay}")
+        if self.min_replay > self.replay_capacity:
+            raise ConfigError(
+                f"{where}.min_replay ({self.min_replay}) must not exceed replay_capacity"
+                f" ({self.replay_capacity})"
+            )
+        _check_range(where, "epsilon_start", self.epsilon_start, 0.0, 1.0)
+        _check_range(where, "epsilon_end", self.epsilon_end, 0.0, 1.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -191,7 +274,8 @@ class Config:
     env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
     sim: SimConfig = dataclasses.field(default_factory=SimConfig)
-    demo: DemoConfig = dataclasses.field(default_factory=DemoConfig)
+    agent: AgentConfig = dataclasses.field(default_factory=AgentConfig)
+    train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
 
     def validate(self, where: str = "config") -> None:
         if self.phase not in PHASES:
@@ -214,6 +298,19 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
         if isinstance(value, bool) != (annotation is bool) or not isinstance(value, annotation):
             raise ConfigError(f"{where} must be {annotation.__name__}, got {value!r}")
         return value
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin in (types.UnionType, typing.Union):
+        for option in args:
+            try:
+                return _coerce(value, option, where)
+            except ConfigError:
+                continue
+        names = " or ".join(a.__name__ for a in args)
+        raise ConfigError(f"{where} must be {names}, got {value!r}")
+    if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{where} must be a list, got {value!r}")
+        return tuple(_coerce(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
     raise TypeError(f"unsupported config annotation {annotation!r} at {where}")
 
 
@@ -276,9 +373,29 @@ def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
     return from_dict(raw, overrides)
 
 
+#: What ``num_envs: auto`` becomes on each JAX backend.
+AUTO_NUM_ENVS = {"cpu": 16, "gpu": 4096, "cuda": 4096, "rocm": 4096, "tpu": 4096}
+
+
+def resolve(config: Config, backend: str) -> Config:
+    """The config with every ``auto`` value fixed for ``backend`` (``jax.default_backend()``)."""
+    if config.env.num_envs != "auto":
+        return config
+    env = dataclasses.replace(config.env, num_envs=AUTO_NUM_ENVS.get(backend, 16))
+    return dataclasses.replace(config, env=env)
+
+
 def to_dict(config: Config) -> dict:
-    """The config as plain data, for saving next to a run."""
-    return dataclasses.asdict(config)
+    """The config as plain data (tuples as lists), for saving next to a run."""
+
+    def plain(value):
+        if isinstance(value, dict):
+            return {k: plain(v) for k, v in value.items()}
+        if isinstance(value, tuple | list):
+            return [plain(v) for v in value]
+        return value
+
+    return plain(dataclasses.asdict(config))
 
 
 def _deep_copy(raw: Any) -> Any:

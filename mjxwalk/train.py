@@ -1,27 +1,40 @@
-"""``python -m mjxwalk.train --config configs/low_level.yaml``.
+"""``python -m mjxwalk.train --config configs/low_level.yaml``: train the paper's Q-learner.
 
-The Q-learning trainer is not written yet (it is the trainer issue). Until it is, this command does
-what the package can do so far, and says so: it steps ``env.num_envs`` Atlas copies in MJX, each
-started from the ``stand`` keyframe with jittered joints, holding the keyframe under its servos for
-``demo.seconds`` of simulated time, and reports progress, how many stayed up and the physics speed.
+The host loop around ``mjxwalk.trainer``: it validates the config, prepares the run folder, runs
+jitted chunks, and between them prints progress and writes ``metrics.jsonl``, ``episodes.jsonl``,
+TensorBoard events and orbax checkpoints. Reaching ``train.total_updates``, Ctrl-C or SIGTERM
+saves a checkpoint and exits 0; ``--resume`` continues from the latest one.
+
+Run folder (``--run-dir``, default ``runs/<phase>-s<seed>-<time>``)::
+
+    config.yaml       the resolved config
+    metrics.jsonl     one JSON object per chunk
+    episodes.jsonl    one line per finished episode (a uniform sample, capped per chunk)
+    tb/               TensorBoard event files
+    checkpoints/      orbax checkpoints, one per saved update count
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import time
+from pathlib import Path
 
 from mjxwalk import config as config_lib
-from mjxwalk.cli import run_main
+from mjxwalk.cli import UserError, run_main
 
-#: A pelvis below this height (m) counts as fallen.
-FALLEN_PELVIS_Z = 0.6
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+#: Keys that may differ between a run's saved config and the one given with --resume.
+RESUMABLE_CHANGES = ("train.total_updates",)
+#: Chunks in a row whose every update was skipped as non-finite before the run gives up.
+STALLED_CHUNKS = 10
 
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="mjxwalk.train", description=__doc__.splitlines()[0])
-    parser.add_argument("--config", required=True, help="YAML config file (see configs/)")
+    parser.add_argument(
+        "--config", help="YAML config file, or a name in configs/ (e.g. low_level.yaml)"
+    )
     parser.add_argument(
         "--set",
         dest="overrides",
@@ -30,71 +43,172 @@ def parse_args(argv=None) -> argparse.Namespace:
         metavar="KEY=VALUE",
         help="override one config value, e.g. --set env.num_envs=64 (repeatable)",
     )
+    parser.add_argument("--run-dir", help="run folder (default: runs/<phase>-s<seed>-<time>)")
+    parser.add_argument(
+        "--resume", action="store_true", help="continue the run in --run-dir from its checkpoint"
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="start afresh in an existing --run-dir (the old one is renamed, never deleted)",
+    )
     return parser.parse_args(argv)
 
 
-def standing_demo(cfg: config_lib.Config) -> int:
-    import jax
-    import numpy as np
+def config_path(name: str) -> Path:
+    """A path as given, or else a bare name looked up in ``configs/``."""
+    path = Path(name)
+    if path.is_file() or path.parent != Path("."):
+        return path
+    for candidate in (CONFIG_DIR / name, CONFIG_DIR / f"{name}.yaml"):
+        if candidate.is_file():
+            return candidate
+    return path
 
-    from mjxwalk import atlas as atlas_lib
-    from mjxwalk import sim
+
+def load_config(args: argparse.Namespace, backend: str):
+    """The resolved config and the run folder, with every check done before anything is
+    written."""
+    from mjxwalk import rundir
+
+    if args.resume:
+        if not args.run_dir:
+            raise UserError("--resume needs --run-dir, the run folder to continue")
+        saved = rundir.saved_config(args.run_dir)
+        cfg = config_lib.from_dict(saved, args.overrides)
+        if args.config:
+            given = config_lib.resolve(
+                config_lib.load(config_path(args.config), args.overrides), backend
+            )
+            changed = [
+                k
+                for k in rundir.config_mismatch(config_lib.to_dict(cfg), config_lib.to_dict(given))
+                if k not in RESUMABLE_CHANGES
+            ]
+            if changed:
+                raise UserError(
+                    f"--config differs from the run's saved config in {', '.join(changed)};"
+                    " resume without --config, or start a new run"
+                )
+            cfg = given
+        cfg = config_lib.resolve(cfg, backend)
+        return cfg, rundir.prepare(
+            args.run_dir, resume=True, overwrite=False, config_dict=config_lib.to_dict(cfg)
+        )
+    if not args.config:
+        raise UserError("--config is required (e.g. --config configs/low_level.yaml)")
+    cfg = config_lib.resolve(config_lib.load(config_path(args.config), args.overrides), backend)
+    if cfg.phase != "low_level":
+        raise UserError(
+            f"phase {cfg.phase!r} is not implemented yet (the step-generator issue);"
+            " only low_level trains so far"
+        )
+    root = args.run_dir or rundir.default_run_dir(cfg.phase, cfg.seed)
+    return cfg, rundir.prepare(
+        root, resume=False, overwrite=args.overwrite, config_dict=config_lib.to_dict(cfg)
+    )
+
+
+def train(cfg, run, resume: bool) -> int:
+    import jax
+
+    from mjxwalk import checkpoint, metrics_log, trainer
     from mjxwalk.jax_setup import enable_compilation_cache
 
     enable_compilation_cache()
-    mj_model, mjx_model = atlas_lib.load_mjx_model(contacts=cfg.sim.contacts)
-    atlas = atlas_lib.describe(mj_model)
-    dt = mj_model.opt.timestep
-    chunk_steps = max(1, round(cfg.demo.report_every_s / dt))
-    n_chunks = math.ceil(cfg.demo.seconds / (chunk_steps * dt))
-    batch = cfg.env.num_envs
+    t = cfg.train
+    print(
+        f"mjxwalk.train: phase {cfg.phase}, {cfg.env.num_envs} envs on"
+        f" {jax.devices()[0].platform} ({jax.devices()[0].device_kind}), run folder {run.root}"
+    )
+    trainer_ = trainer.make_train(cfg)
+    ckpts = checkpoint.Checkpoints(run.checkpoints_dir, keep=t.keep_checkpoints)
+    abstract = jax.eval_shape(trainer_.init, jax.random.PRNGKey(cfg.seed))
+    if resume and ckpts.latest_step() is not None:
+        state = trainer.restore_state(ckpts, abstract, trainer_, cfg)
+        print(f"resumed from checkpoint {ckpts.latest_step()} ({int(state.updates)} updates)")
+    else:
+        if resume:
+            print("no checkpoint in the run folder yet; starting it from the beginning")
+        state = jax.jit(trainer_.init)(jax.random.PRNGKey(cfg.seed))
 
-    print(
-        "mjxwalk.train: the Q-learning trainer is not implemented yet; running the standing demo"
-        " (Atlas holds `stand` under its servos)."
-    )
-    print(
-        f"device {jax.devices()[0].platform}, {batch} envs, contacts {cfg.sim.contacts},"
-        f" {n_chunks * chunk_steps * dt:.1f} s simulated in {n_chunks} chunks"
-        f" of {chunk_steps} steps"
-    )
-    data = sim.perturbed_stand(
-        mj_model, mjx_model, atlas, jax.random.PRNGKey(cfg.seed), batch, cfg.sim.joint_noise
-    )
-    trace_every = sim.trace_interval(chunk_steps)
-    run = sim.rollout.lower(
-        mjx_model, data, chunk_steps, trace_every, atlas.pelvis_body, atlas.torso_body
-    )
-    t0 = time.perf_counter()
-    compiled = run.compile()
-    print(f"compiled in {time.perf_counter() - t0:.1f} s")
+    start = time.monotonic()
+    chunk = jax.jit(trainer_.chunk, donate_argnums=0).lower(state).compile()
+    compile_s = time.monotonic() - start
 
-    start_z = float(np.mean(np.asarray(data.xpos[:, atlas.pelvis_body, 2])))
-    run_time, finite = 0.0, True
-    for i in range(n_chunks):
-        t0 = time.perf_counter()
-        data, trace = compiled(mjx_model, data)
-        jax.block_until_ready(trace)
-        run_time += time.perf_counter() - t0
-        z = np.asarray(trace["pelvis_z"][-1])
-        finite = finite and bool(np.all(np.asarray(trace["finite"])))
-        up = int(np.sum(z > FALLEN_PELVIS_Z))
-        rate = (i + 1) * chunk_steps * batch / run_time
-        print(
-            f"  t={(i + 1) * chunk_steps * dt:6.1f} s  standing {up}/{batch}"
-            f"  pelvis z mean {z.mean():.3f} m  {rate:,.0f} physics steps/s"
-        )
+    metrics_file = metrics_log.JsonlWriter(run.metrics_path)
+    episodes_file = metrics_log.JsonlWriter(run.episodes_path)
+    board = metrics_log.TensorBoardWriter(run.tb_dir)
+    chunks_done = stalled = 0
+    with metrics_log.StopSignal() as stop, metrics_log.Progress(t.total_updates) as progress:
+        progress.compile_done(compile_s)
+        while int(state.updates) < t.total_updates and not stop.requested:
+            tic = time.monotonic()
+            state, out = chunk(state)
+            jax.block_until_ready(state.updates)
+            seconds = time.monotonic() - tic
+            chunks_done += 1
+            record = chunk_record(trainer_, state, out, seconds)
+            metrics_file.write(record)
+            for row in trainer_.episodes(out):
+                episodes_file.write({"update": record["update"], **row})
+            board.scalars(record, record["update"])
+            progress.update(
+                {
+                    **record,
+                    "episode_reward": record["episode_return_mean"],
+                    "actions_before_fall": record["actions_before_fall_mean"],
+                }
+            )
+            if chunks_done % t.checkpoint_every == 0:
+                trainer.save_state(ckpts, state, cfg)
+            stalled = (
+                stalled + 1
+                if record["skipped_updates_chunk"] and not record["chunk_updates"]
+                else 0
+            )
+            if stalled >= STALLED_CHUNKS:
+                trainer.save_state(ckpts, state, cfg)
+                raise UserError(
+                    f"training diverged: every update of the last {STALLED_CHUNKS} chunks had a"
+                    f" non-finite loss or gradient (checkpoint {int(state.updates)} saved);"
+                    " lower agent.learning_rate or set agent.grad_clip"
+                )
+        trainer.save_state(ckpts, state, cfg)
+    why = "stop requested" if stop.requested else "budget reached"
     print(
-        f"done: {up}/{batch} standing, pelvis z {start_z:.3f} -> {z.mean():.3f} m,"
-        f" all states finite: {finite}"
+        f"{why}: {int(state.updates)} updates, {trainer.u64_value(state.env_steps)} env steps;"
+        f" checkpoint {int(state.updates)} saved in {run.checkpoints_dir}"
     )
-    return 0 if finite else 1
+    for closer in (metrics_file, episodes_file, board, ckpts):
+        closer.close()
+    return 0
+
+
+def chunk_record(trainer_, state, out, seconds: float) -> dict:
+    """The metrics.jsonl line of one chunk."""
+    from mjxwalk import trainer
+
+    summary = trainer_.summarise(out)
+    env_steps_chunk = trainer_.cfg.train.iterations_per_chunk * trainer_.num_envs
+    return {
+        "update": int(state.updates),
+        "env_steps": trainer.u64_value(state.env_steps),
+        "episodes": trainer.u64_value(state.episodes),
+        "skipped_updates": int(state.skipped_updates),
+        **summary,
+        "chunk_seconds": seconds,
+        "updates_per_s": summary["chunk_updates"] / seconds,
+        "env_steps_per_s": env_steps_chunk / seconds,
+    }
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    cfg = config_lib.load(args.config, args.overrides)
-    return standing_demo(cfg)
+    import jax
+
+    cfg, run = load_config(args, jax.default_backend())
+    return train(cfg, run, resume=args.resume)
 
 
 if __name__ == "__main__":

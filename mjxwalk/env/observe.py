@@ -240,3 +240,43 @@ def low_level_observation(features: Features, action_history: jax.Array) -> jax.
         action_history.reshape(-1),
     )
     return jnp.concatenate([jnp.asarray(p, jnp.float32).reshape(-1) for p in parts])
+
+
+#: The scaled state is clipped to this magnitude before it reaches the network.
+OBS_CLIP = 5.0
+
+
+def low_level_scale(effort_limit: np.ndarray, history: int) -> np.ndarray:
+    """A fixed per-entry scale that brings the low-level state to O(1) for the network.
+
+    The state mixes radians, metres within a 20 m square and torques of hundreds of N m. Each
+    slice is divided by a typical magnitude: velocities by 10 rad/s, accelerations by 1000 rad/s^2,
+    torques by each servo's effort limit, world positions by 10 m (half the goal square), foot
+    velocities by 2 m/s, the goal distance by 10 m and the goal angle by pi. Flags, masks and past
+    actions are already in [-1, 1]. A fixed scale, unlike a running normaliser, keeps a Q-value
+    meaning the same thing from the first update to the last and needs no state to checkpoint.
+    The trainer also clips the scaled state to [-OBS_CLIP, OBS_CLIP]: the light wrist and neck
+    joints reach thousands of rad/s^2 for a moment after a reset or a fall, and one such input
+    made plain SGD diverge within a few updates.
+    """
+    per_slice = {
+        "joint_pos": 1.0,
+        "joint_vel": 0.1,
+        "joint_acc": 0.001,
+        "joint_torque": 1.0 / np.asarray(effort_limit, np.float64),
+        "com": 0.1,
+        "cop": 0.1,
+        "support_xy": 0.1,
+        "support_mask": 1.0,
+        "foot_pos": 0.1,
+        "foot_vel": 0.5,
+        "foot_contact": 1.0,
+        "goal_distance": 0.1,
+        "goal_angle": 1.0 / np.pi,
+        "fallen": 1.0,
+        "action_history": 1.0,
+    }
+    scale = np.ones(low_level_size(history), np.float64)
+    for name, part in low_level_slices(history).items():
+        scale[part] = per_slice[name]
+    return scale.astype(np.float32)

@@ -1,6 +1,6 @@
-# The one tiny config every test shares: 4 envs, 0.5 s chunks (100 physics steps at dt = 5 ms).
-# tests/conftest.py compiles the same rollout shapes, so the CLI subprocess test loads it from the
-# persistent compilation cache instead of compiling again.
+# The one tiny config every test shares: 4 envs, a small network and a few updates per chunk.
+# tests/conftest.py builds the env of this config, so the CLI subprocess tests load its compiled
+# programs from the persistent compilation cache where they can.
 phase: low_level
 seed: 0
 env:
@@ -8,6 +8,17 @@ env:
 sim:
   contacts: full
   joint_noise: 0.02
-demo:
-  seconds: 1.0
-  report_every_s: 0.5
+agent:
+  hidden: [32, 32]
+  learning_rate: 0.01
+  acting_refresh: 2
+train:
+  total_updates: 8
+  iterations_per_chunk: 2
+  updates_per_iteration: 2
+  minibatch: 8
+  replay_capacity: 64
+  min_replay: 4
+  checkpoint_every: 1
+  keep_checkpoints: 2
+  episodes_per_chunk: 16

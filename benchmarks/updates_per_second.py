@@ -1,0 +1,415 @@
+"""Throughput by stage: bare physics, the low-level env on top of it, and (later) training.
+
+For each batch size, in one process on the default JAX device:
+
+- **bare**: ``sim.rollout`` of the Atlas scene for one command period of physics steps (100 at
+  2 Hz and dt = 5 ms), from the env's reset states (``stand`` with jittered joints) with the
+  servos holding the keyframe.
+  Reported as physics steps/s and as the "bare env steps/s" they would allow (physics steps/s /
+  sub-steps): the ceiling for the env.
+- **env**: ``jax.vmap(env.step)`` of ``LowLevelEnv`` from ``jax.vmap(env.reset)`` states, every
+  joint told to keep (action code 0), ``--env-steps`` steps per timed call inside one ``jit``
+  (a ``lax.scan`` over steps). Reported as env steps/s, its physics-steps equivalent, and
+  env / bare: the share of the time left to physics once the observation, the reward and the
+  auto-reset (computed every step, taken or not) are added.
+- **training**: the hook ``measure_training`` (training env steps/s, updates/s, training / bare),
+  filled in once the trainer exists.
+
+Each program is compiled once (timed apart; with the persistent cache on, a cached program shows
+its load time) and warmed up by stepping ``--settle-s`` of simulated time (a settled robot steps
+faster than a fresh one, so both stages are timed on equally settled states). Then the stages of
+one batch are timed ``--repeats`` times each, round-robin (so that a shared machine's drifting
+load hits every stage alike); the median call gives the rates, timed after
+``block_until_ready``.
+
+    python benchmarks/updates_per_second.py                          # CPU: batch 256
+    python benchmarks/updates_per_second.py --batch-sizes 4096,16384,32768 --json ups.json
+    python benchmarks/updates_per_second.py --set sim.contacts=feet --env-steps 8
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+import mjxwalk  # noqa: E402, F401  (first: it imports mujoco.mjx without the Warp noise)
+
+# isort: split
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjxwalk import atlas as atlas_lib  # noqa: E402
+from mjxwalk import config as config_lib  # noqa: E402
+from mjxwalk import sim  # noqa: E402
+from mjxwalk.cli import run_main  # noqa: E402
+from mjxwalk.env.low_level import LowLevelEnv  # noqa: E402
+from mjxwalk.jax_setup import enable_compilation_cache  # noqa: E402
+
+PROG = "updates_per_second"
+DEFAULT_CONFIG = REPO / "configs" / "low_level.yaml"
+
+
+def git_commit() -> str | None:
+    """The short commit of the checkout, with ``+dirty`` when tracked files differ from it."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return commit + ("+dirty" if dirty else "")
+
+
+@dataclasses.dataclass
+class Stage:
+    """One compiled, warmed-up stage of one batch, ready to be timed."""
+
+    call: Callable[[], None]  # one timed call; returns once its results are ready
+    info: dict  # compile times and the like, known before timing
+    rates: Callable[[float], dict]  # the median seconds of a call -> its throughput figures
+    checks: Callable[[], dict] = dict  # figures read from the state after the timed calls
+
+
+def time_interleaved(stages: dict[str, Stage], repeats: int) -> dict[str, dict]:
+    """Times ``repeats`` calls of every stage, round-robin, and returns each stage's figures.
+
+    Round-robin, not stage after stage: on a shared machine the load drifts over minutes, and the
+    stages' ratios are the point; interleaving lets every stage see the same drift.
+    """
+    times = {name: [] for name in stages}
+    results = {}
+    for _ in range(repeats):
+        for name, stage in stages.items():
+            if name in results:  # failed earlier
+                continue
+            try:
+                t0 = time.perf_counter()
+                stage.call()
+                times[name].append(time.perf_counter() - t0)
+            except Exception as err:  # out of memory at run time ends that stage only
+                results[name] = _error(err)
+    for name, stage in stages.items():
+        if name in results:
+            continue
+        median = statistics.median(times[name])
+        results[name] = {
+            **stage.info,
+            "seconds_per_call": median,
+            "spread": (max(times[name]) - min(times[name])) / median,
+            **stage.rates(median),
+            **stage.checks(),
+        }
+    return results
+
+
+def reset_batch(env: LowLevelEnv, cfg: config_lib.Config, batch: int):
+    """``jax.vmap(env.reset)`` states of ``batch`` episodes, and the compile time of the reset."""
+    keys = jax.random.split(jax.random.PRNGKey(cfg.seed), batch)
+    t0 = time.perf_counter()
+    reset = jax.jit(jax.vmap(env.reset)).lower(keys).compile()
+    compile_s = time.perf_counter() - t0
+    return jax.block_until_ready(reset(keys)), compile_s
+
+
+def settle_calls(env: LowLevelEnv, settle_s: float, periods_per_call: int) -> int:
+    """Untimed calls that bring a stage's states to at least ``settle_s`` of simulated time.
+
+    Both stages are settled alike because a settled robot steps faster than a fresh one: under
+    ``vmap`` the solver stops once every copy has converged, which at small batches happens
+    earlier once the start-pose jitter has been worked off (about 10% on a CPU at batch 16).
+    """
+    return max(1, math.ceil(settle_s / (env.period * periods_per_call) - 1e-9))
+
+
+def prepare_bare(env: LowLevelEnv, cfg: config_lib.Config, batch: int, settle_s: float) -> Stage:
+    """Bare physics: one command period of ``mjx.step`` for the batch, under fixed controls.
+
+    It starts from the env stage's reset states, so that both stages step the same robots.
+    """
+    atlas, n = env.atlas, env.substeps
+    data = reset_batch(env, cfg, batch)[0].data
+    jax.block_until_ready(data)
+    t0 = time.perf_counter()
+    run = sim.rollout.lower(
+        env.mjx_model, data, n, sim.trace_interval(n), atlas.pelvis_body, atlas.torso_body
+    ).compile()
+    compile_s = time.perf_counter() - t0
+    box = {"data": data}
+
+    def call():
+        # Thread the state through, so every call steps on from where the last one ended.
+        box["data"], box["trace"] = run(env.mjx_model, box["data"])
+        jax.block_until_ready(box["trace"])
+
+    for _ in range(settle_calls(env, settle_s, 1)):  # warm-up
+        call()
+
+    def rates(seconds):
+        physics = batch * n / seconds
+        return {"physics_steps_per_s": physics, "env_steps_per_s": physics / n}
+
+    return Stage(
+        call=call,
+        info={"compile_s": compile_s},
+        rates=rates,
+        checks=lambda: {"finite": bool(np.all(np.asarray(box["trace"]["finite"])))},
+    )
+
+
+def prepare_env(
+    env: LowLevelEnv, cfg: config_lib.Config, batch: int, env_steps: int, settle_s: float
+) -> Stage:
+    """The low-level env: ``env_steps`` batched all-keep steps per call, scanned in one jit."""
+    state, reset_compile_s = reset_batch(env, cfg, batch)
+
+    keep = jnp.zeros(batch, jnp.uint32)
+    step = jax.vmap(env.step)
+
+    def steps(s):
+        # One call = env_steps steps: a Python loop of single-step calls would time dispatch and
+        # host syncs too, which a trainer's scanned collection loop does not pay.
+        def body(s, _):
+            return step(s, keep), None
+
+        s, _ = jax.lax.scan(body, s, None, length=env_steps)
+        return s
+
+    t0 = time.perf_counter()
+    run = jax.jit(steps).lower(state).compile()
+    compile_s = time.perf_counter() - t0
+    box = {"state": state}
+
+    def call():
+        box["state"] = run(box["state"])
+        jax.block_until_ready(box["state"])
+
+    for _ in range(settle_calls(env, settle_s, env_steps)):  # warm-up
+        call()
+
+    def rates(seconds):
+        rate = batch * env_steps / seconds
+        return {"env_steps_per_s": rate, "physics_steps_per_s": rate * env.substeps}
+
+    def checks():
+        # Falls are reset in place at the same cost, so they do not change the timing; counted to
+        # show the batch was standing, as the bare rollout's was.
+        final = box["state"]
+        return {
+            "done_last_step": int(np.sum(np.asarray(final.done))),
+            "invalid_last_step": int(np.sum(np.asarray(final.invalid))),
+        }
+
+    return Stage(
+        call=call,
+        info={"reset_compile_s": reset_compile_s, "compile_s": compile_s},
+        rates=rates,
+        checks=checks,
+    )
+
+
+# --- training stage hook ----------------------------------------------------------------------
+
+
+def measure_training(
+    env: LowLevelEnv, cfg: config_lib.Config, batch: int, env_steps: int, settle_s: float
+) -> Stage | None:
+    """TRAINING STAGE HOOK: to be filled in once the trainer exists (the trainer issue).
+
+    Expected to return, like ``prepare_env``, a compiled and warmed-up ``Stage`` whose ``call``
+    runs ``env_steps`` training iterations (action selection, env steps, replay writes and learner
+    updates) and whose ``rates`` give at least ``env_steps_per_s`` (env steps collected per second
+    of training) and ``updates_per_s`` (learner gradient updates per second); ``main`` adds
+    ``vs_bare`` (training / bare). Returning ``None`` leaves the columns empty.
+    """
+    del env, cfg, batch, env_steps, settle_s
+    print("training stage: not implemented yet (trainer issue)", flush=True)
+    return None
+
+
+# --- driver -----------------------------------------------------------------------------------
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    cpu = jax.default_backend() == "cpu"
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--batch-sizes",
+        default="256" if cpu else "4096,16384,32768",
+        help="comma-separated batch sizes (default: 256 on CPU, 4096,16384,32768 otherwise)",
+    )
+    parser.add_argument(
+        "--env-steps", type=int, default=4, help="env steps per timed call of the env stage"
+    )
+    parser.add_argument("--repeats", type=int, default=3, help="timed calls per measurement")
+    parser.add_argument(
+        "--settle-s",
+        type=float,
+        default=2.0,
+        help="simulated seconds every stage steps, untimed, before timing (default 2)",
+    )
+    parser.add_argument(
+        "--config", type=Path, default=DEFAULT_CONFIG, help="YAML config (configs/low_level.yaml)"
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one config value, e.g. --set sim.contacts=feet (repeatable)",
+    )
+    parser.add_argument(
+        "--no-cache", action="store_true", help="compile afresh (no persistent compilation cache)"
+    )
+    parser.add_argument("--json", type=Path, help="also write the header and rows to this file")
+    args = parser.parse_args(argv)
+    try:
+        args.batch_sizes = [int(b) for b in args.batch_sizes.split(",")]
+    except ValueError:
+        parser.error(f"--batch-sizes must be comma-separated integers, got {args.batch_sizes!r}")
+    if any(b < 1 for b in args.batch_sizes) or args.env_steps < 1 or args.repeats < 1:
+        parser.error("batch sizes, --env-steps and --repeats must be positive")
+    if not 0 <= args.settle_s <= 600:
+        parser.error(f"--settle-s must be in [0, 600], got {args.settle_s}")
+    return args
+
+
+COLUMNS = (
+    # (title, row group, key, format)
+    ("batch", None, "batch", "{:,}"),
+    ("bare compile s", "bare", "compile_s", "{:.1f}"),
+    ("bare physics steps/s", "bare", "physics_steps_per_s", "{:,.0f}"),
+    ("bare env steps/s", "bare", "env_steps_per_s", "{:,.1f}"),
+    ("env compile s", "env", "compile_s", "{:.1f}"),
+    ("env steps/s", "env", "env_steps_per_s", "{:,.1f}"),
+    ("env physics-equiv steps/s", "env", "physics_steps_per_s", "{:,.0f}"),
+    ("env / bare", "env", "vs_bare", "{:.2f}"),
+    ("training env steps/s", "training", "env_steps_per_s", "{:,.1f}"),
+    ("updates/s", "training", "updates_per_s", "{:,.1f}"),
+    ("training / bare", "training", "vs_bare", "{:.2f}"),
+)
+
+
+def _cell(row: dict, group: str | None, key: str, fmt: str) -> str:
+    source = row if group is None else row.get(group)
+    if not source:
+        return "—"
+    if "error" in source:
+        return "error"
+    value = source.get(key)
+    return "—" if value is None else fmt.format(value)
+
+
+def print_table(rows: list[dict]) -> None:
+    print("| " + " | ".join(title for title, *_ in COLUMNS) + " |")
+    print("| " + " | ".join("---:" for _ in COLUMNS) + " |")
+    for row in rows:
+        print("| " + " | ".join(_cell(row, *spec[1:]) for spec in COLUMNS) + " |")
+    for row in rows:
+        for group in ("bare", "env", "training"):
+            if row.get(group) and "error" in row[group]:
+                print(f"batch {row['batch']} {group}: {row[group]['error']}")
+
+
+def _error(err: Exception) -> dict:
+    return {"error": f"{type(err).__name__}: {str(err).splitlines()[0][:160]}"}
+
+
+def measure_batch(
+    batch: int, preparers: dict[str, Callable[[int], Stage | None]], repeats: int
+) -> dict:
+    """One row: every stage compiled and warmed up, then timed round-robin.
+
+    A function of its own so that the batch's device buffers go when it returns, before the next
+    (larger) batch is allocated.
+    """
+    row: dict = {"batch": batch}
+    stages = {}
+    for name, prepare in preparers.items():
+        print(f"batch {batch}: compiling {name} ...", flush=True)
+        try:
+            stage = prepare(batch)
+        except Exception as err:  # an out-of-memory batch ends that stage, not the run
+            row[name] = _error(err)
+            continue
+        if stage is None:
+            row[name] = None
+        else:
+            stages[name] = stage
+    print(f"batch {batch}: timing {', '.join(stages) or 'nothing'} ...", flush=True)
+    row.update(time_interleaved(stages, repeats))
+    bare_rate = (row.get("bare") or {}).get("env_steps_per_s")
+    for name in ("env", "training"):
+        figures = row.get(name)
+        if figures and bare_rate and "env_steps_per_s" in figures:
+            figures["vs_bare"] = figures["env_steps_per_s"] / bare_rate
+    return row
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    cfg = config_lib.load(args.config, args.overrides)
+    if not args.no_cache:
+        enable_compilation_cache()
+    mj_model, mjx_model = atlas_lib.load_mjx_model(contacts=cfg.sim.contacts)
+    env = LowLevelEnv(cfg, mj_model, mjx_model)
+    device = jax.devices()[0]
+    header = {
+        "device": f"{device.platform}:{getattr(device, 'device_kind', '')}",
+        "jax": jax.__version__,
+        "mujoco": mujoco.__version__,
+        "commit": git_commit(),
+        "config": str(args.config),
+        "overrides": args.overrides,
+        "contacts": cfg.sim.contacts,
+        "substeps": env.substeps,
+        "dt": env.dt,
+        "env_steps_per_call": args.env_steps,
+        "repeats": args.repeats,
+        "settle_s": args.settle_s,
+        "compilation_cache": not args.no_cache,
+        "host": platform.node(),
+    }
+    print(" ".join(f"{k}={v}" for k, v in header.items()), flush=True)
+    rows = []
+    preparers = {
+        "bare": lambda b: prepare_bare(env, cfg, b, args.settle_s),
+        "env": lambda b: prepare_env(env, cfg, b, args.env_steps, args.settle_s),
+        "training": lambda b: measure_training(env, cfg, b, args.env_steps, args.settle_s),
+    }
+    for batch in args.batch_sizes:
+        rows.append(measure_batch(batch, preparers, args.repeats))
+    print_table(rows)
+    if args.json:
+        args.json.write_text(json.dumps({"header": header, "rows": rows}, indent=2))
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    run_main(main, PROG)

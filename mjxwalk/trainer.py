@@ -1,0 +1,541 @@
+"""``make_train(cfg)``: the whole act-store-sample-update cycle as one jitted, scanned chunk.
+
+``Trainer.init(key)`` builds a ``TrainState``; ``Trainer.chunk(state)`` runs
+``train.iterations_per_chunk`` iterations inside one ``lax.scan``, each of which
+
+1. selects an action for every env with the acting parameters (the greedy per-joint builder of
+   Sec. 3.6.3 at the low level) and lets the explorer replace some (Sec. 3.6.4);
+2. steps every env (``vmap`` of the env's pure ``step``);
+3. adds the valid transitions to the replay memory (``invalid`` ones, from non-finite physics,
+   never enter it);
+4. runs ``train.updates_per_iteration`` TD updates on minibatches sampled from it (or, with
+   ``train.mode: paper``, one update per new transition in arrival order, with no replay);
+5. refreshes the acting parameters every ``agent.acting_refresh`` updates (Sec. 3.6.7).
+
+There is no host round-trip inside a chunk; it returns per-chunk sums that the host loop
+(``mjxwalk.train``) turns into means, plus a uniform sample of the episodes that finished.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from mjxwalk.agent import explore, loss, replay, select
+from mjxwalk.agent.network import QNetwork
+from mjxwalk.config import Config
+from mjxwalk.env import actions, observe, reward
+from mjxwalk.env.low_level import EnvState, LowLevelEnv
+
+
+@struct.dataclass
+class Transition:
+    obs: jax.Array  # (D,) state the action was taken in
+    action: jax.Array  # uint32 code (low level) or int32 id (high level)
+    reward: jax.Array  # () scaled reward
+    next_obs: jax.Array  # (D,) the state reached, before any auto-reset
+    terminal: jax.Array  # () bool: no bootstrap (fell or reached the goal)
+
+
+@struct.dataclass
+class TrainState:
+    params: dict
+    acting_params: dict  # the copy the envs act with, refreshed every acting_refresh updates
+    target_params: dict  # Q(s', .) of the TD target; equal to params when target_refresh is 0
+    opt_state: optax.OptState
+    replay: replay.ReplayState
+    env: EnvState  # batched
+    key: jax.Array
+    updates: jax.Array  # int32: optax steps taken (2**31 of them would take years)
+    iterations: jax.Array  # int32: batched env steps taken
+    env_steps: jax.Array  # uint32 (2,): (high, low) words of agent steps summed over envs
+    episodes: jax.Array  # uint32 (2,): finished episodes, as a 64-bit count
+    skipped_updates: jax.Array  # int32: updates dropped for a non-finite loss or gradient
+    coverage: jax.Array  # uint8 (3**15,) at the low level: 1 for each action taken at least once
+
+
+def add_u64(counter: jax.Array, amount: jax.Array) -> jax.Array:
+    """Adds a non-negative ``amount`` (< 2**32) to a (high, low) uint32 pair, carrying."""
+    low = counter[1] + amount.astype(jnp.uint32)
+    carry = (low < counter[1]).astype(jnp.uint32)
+    return jnp.stack([counter[0] + carry, low])
+
+
+def u64_value(counter) -> int:
+    """The Python int of a (high, low) uint32 pair."""
+    high, low = (int(v) for v in np.asarray(counter))
+    return (high << 32) | low
+
+
+@dataclasses.dataclass(frozen=True)
+class ActionSpace:
+    """What the trainer needs to know of a phase's actions."""
+
+    num_values: int  # width of the network's action input
+    num_actions: int
+    #: (module, params, scaled obs, key) -> (action, values, q), unbatched
+    greedy: Callable
+    random: Callable  # key -> action
+    values: Callable  # action -> the network's action input
+    index: Callable | None  # action -> int32 in [0, num_actions), for the coverage map
+
+
+def base3_index(code: jax.Array) -> jax.Array:
+    """The low-level action's index in [0, 3**15): joint i's choice (keep 0, increase 1,
+    decrease 2) is its base-3 digit i. Invalid fields count as keep."""
+    fields = actions.fields(code)
+    digits = jnp.where(fields == actions.INVALID, 0, fields).astype(jnp.int32)
+    powers = jnp.asarray(3 ** np.arange(actions.NUM_JOINTS), jnp.int32)
+    return jnp.sum(digits * powers)
+
+
+LOW_LEVEL_ACTIONS = ActionSpace(
+    num_values=actions.NUM_JOINTS,
+    num_actions=actions.NUM_ACTIONS,
+    greedy=select.greedy_from_params,
+    random=actions.random_code,
+    values=actions.decode,
+    index=base3_index,
+)
+
+
+@struct.dataclass
+class ChunkSums:
+    """Per-chunk sums on the device; the host divides (``Trainer.summarise``)."""
+
+    updates: jax.Array
+    skipped: jax.Array
+    loss: jax.Array
+    q: jax.Array
+    td_abs: jax.Array
+    transitions: jax.Array  # valid ones
+    invalid: jax.Array
+    invalid_action_fields: jax.Array
+    explored: jax.Array
+    reward: jax.Array
+    terms: dict
+    episodes: jax.Array
+    episode_return: jax.Array
+    falls: jax.Array
+    fall_actions: jax.Array
+    goals: jax.Array
+
+
+@struct.dataclass
+class EpisodeSample:
+    """Up to ``episodes_per_chunk`` finished episodes, uniformly sampled by random priority."""
+
+    priority: jax.Array  # (C,) -1 marks an empty slot
+    steps: jax.Array
+    fell: jax.Array
+    reached_goal: jax.Array
+    total_return: jax.Array
+    distance: jax.Array
+    truncated: jax.Array
+
+
+class Trainer:
+    """The pure functions of one training config (see the module docstring)."""
+
+    def __init__(self, cfg: Config, env: LowLevelEnv | None = None):
+        if cfg.env.num_envs == "auto":
+            raise ValueError("resolve the config (mjxwalk.config.resolve) before make_train")
+        if cfg.phase != "low_level":
+            from mjxwalk.cli import UserError
+
+            raise UserError(
+                f"phase {cfg.phase!r} is not implemented yet (the step-generator issue);"
+                " use phase: low_level"
+            )
+        self.cfg = cfg
+        self.env = env if env is not None else LowLevelEnv(cfg)
+        self.space = LOW_LEVEL_ACTIONS
+        self.num_envs = int(cfg.env.num_envs)
+        self.network = QNetwork(hidden=tuple(cfg.agent.hidden), activation=cfg.agent.activation)
+        self.obs_scale = jnp.asarray(
+            observe.low_level_scale(self.env.atlas.effort_limit, cfg.env.history)
+        )
+        self.optimizer = self._optimizer()
+        t = cfg.train
+        self.explorer = explore.make_epsilon_greedy(
+            t.epsilon_start, t.epsilon_end, t.epsilon_decay_updates, self.space.random
+        )
+        self.updates_per_chunk_max = t.iterations_per_chunk * (
+            self.num_envs if t.mode == "paper" else t.updates_per_iteration
+        )
+
+    def _optimizer(self) -> optax.GradientTransformation:
+        a = self.cfg.agent
+        opt = optax.sgd(a.learning_rate) if a.optimizer == "sgd" else optax.adam(a.learning_rate)
+        return optax.chain(optax.clip_by_global_norm(a.grad_clip), opt) if a.grad_clip else opt
+
+    # --- construction -------------------------------------------------------------------------
+
+    def init(self, key: jax.Array) -> TrainState:
+        key, net_key, env_key = jax.random.split(key, 3)
+        env_state = jax.vmap(self.env.reset)(jax.random.split(env_key, self.num_envs))
+        dummy_obs = jnp.zeros(self.env.observation_size, jnp.float32)
+        params = self.network.init(net_key, dummy_obs, jnp.zeros(self.space.num_values))
+        example = Transition(
+            obs=dummy_obs,
+            action=jnp.uint32(0),
+            reward=jnp.float32(0),
+            next_obs=dummy_obs,
+            terminal=jnp.bool_(False),
+        )
+        t = self.cfg.train
+        capacity = t.replay_capacity if t.mode == "replay" else 1
+        coverage_size = self.space.num_actions if self.space.index is not None else 1
+        zero64 = jnp.zeros(2, jnp.uint32)
+        return TrainState(
+            params=params,
+            acting_params=params,
+            target_params=params,
+            opt_state=self.optimizer.init(params),
+            replay=replay.init(example, capacity),
+            env=env_state,
+            key=key,
+            updates=jnp.int32(0),
+            iterations=jnp.int32(0),
+            env_steps=zero64,
+            episodes=zero64,
+            skipped_updates=jnp.int32(0),
+            coverage=jnp.zeros(coverage_size, jnp.uint8),
+        )
+
+    # --- learning -----------------------------------------------------------------------------
+
+    def q_values(self, params, obs: jax.Array, action_values: jax.Array) -> jax.Array:
+        """Q(s, a) for a batch of raw observations and network action inputs."""
+        return jax.vmap(self.network.apply, in_axes=(None, 0, 0))(
+            params, self.network_input(obs), action_values
+        )
+
+    def network_input(self, obs: jax.Array) -> jax.Array:
+        """The raw state, scaled to O(1) and clipped (``observe.low_level_scale``)."""
+        return jnp.clip(obs * self.obs_scale, -observe.OBS_CLIP, observe.OBS_CLIP)
+
+    def greedy(self, params, obs: jax.Array, key: jax.Array):
+        """The greedy action and its Q for a batch of raw observations (one key each)."""
+        keys = jax.random.split(key, obs.shape[0])
+        return jax.vmap(self.space.greedy, in_axes=(None, None, 0, 0))(
+            self.network, params, self.network_input(obs), keys
+        )
+
+    def update_step(self, params, opt_state, target_params, batch: Transition, key: jax.Array):
+        """One TD update on a minibatch (Eq. 5-7). Returns the new params and optimiser state
+        (unchanged, with ``skipped`` True, when the loss or a gradient is not finite) and the
+        loss metrics."""
+        a = self.cfg.agent
+        # max over a' of Q(s', a'), approximated by the same greedy builder the agent acts with
+        _, _, q_next = self.greedy(target_params, batch.next_obs, key)
+        q_next = jax.lax.stop_gradient(q_next)
+        action_values = jax.vmap(self.space.values)(batch.action)
+
+        def cost_fn(p):
+            q_tm1 = self.q_values(p, batch.obs, action_values)
+            return loss.td_loss(q_tm1, batch.reward, batch.terminal, q_next, a.gamma, p, a.l1, a.l2)
+
+        (cost, aux), grads = jax.value_and_grad(cost_fn, has_aux=True)(params)
+        finite = jnp.isfinite(cost) & jnp.all(
+            jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)])
+        )
+        grads = jax.tree.map(lambda g: jnp.where(finite, g, 0.0), grads)
+        deltas, new_opt = self.optimizer.update(grads, opt_state, params)
+        new_params = optax.apply_updates(params, deltas)
+        keep = lambda new, old: jax.tree.map(lambda n, o: jnp.where(finite, n, o), new, old)  # noqa: E731
+        aux = {**aux, "cost": cost}
+        return keep(new_params, params), keep(new_opt, opt_state), ~finite, aux
+
+    def _learn(self, ts: TrainState, fresh: Transition, fresh_valid: jax.Array, key):
+        """The updates of one iteration: replay minibatches, or the paper's one per transition."""
+        t, a = self.cfg.train, self.cfg.agent
+
+        def one_update(carry, inputs):
+            params, opt_state, target, updates, sums = carry
+            batch, key, active = inputs
+            new_p, new_o, skipped, aux = self.update_step(params, opt_state, target, batch, key)
+            taken = active & ~skipped
+            params = jax.tree.map(lambda n, o: jnp.where(taken, n, o), new_p, params)
+            opt_state = jax.tree.map(lambda n, o: jnp.where(taken, n, o), new_o, opt_state)
+            updates = updates + taken.astype(jnp.int32)
+            if a.target_refresh:
+                refresh = taken & (updates % a.target_refresh == 0)
+                target = jax.tree.map(lambda n, o: jnp.where(refresh, n, o), params, target)
+            else:
+                target = params
+            w = taken.astype(jnp.float32)
+            sums = {
+                "updates": sums["updates"] + taken.astype(jnp.int32),
+                "skipped": sums["skipped"] + (active & skipped).astype(jnp.int32),
+                "loss": sums["loss"] + w * jnp.nan_to_num(aux["td_loss"]),
+                "q": sums["q"] + w * jnp.nan_to_num(aux["q_mean"]),
+                "td_abs": sums["td_abs"] + w * jnp.nan_to_num(aux["td_error_abs_mean"]),
+            }
+            return (params, opt_state, target, updates, sums), None
+
+        zeros = {
+            "updates": jnp.int32(0),
+            "skipped": jnp.int32(0),
+            "loss": jnp.float32(0),
+            "q": jnp.float32(0),
+            "td_abs": jnp.float32(0),
+        }
+        if t.mode == "paper":
+            # one update per new transition, in arrival (env index) order, with no replay
+            batches = jax.tree.map(lambda x: x[:, None], fresh)
+            keys = jax.random.split(key, self.num_envs)
+            inputs = (batches, keys, fresh_valid)
+        else:
+            ready = ts.replay.size >= max(t.min_replay, 1)
+            keys = jax.random.split(key, 2 * t.updates_per_iteration).reshape(
+                t.updates_per_iteration, 2, -1
+            )
+            batches = jax.vmap(lambda k: replay.sample(ts.replay, k, t.minibatch))(keys[:, 0])
+            inputs = (batches, keys[:, 1], jnp.broadcast_to(ready, (t.updates_per_iteration,)))
+        carry = (ts.params, ts.opt_state, ts.target_params, ts.updates, zeros)
+        (params, opt_state, target, updates, sums), _ = jax.lax.scan(one_update, carry, inputs)
+        crossed = (updates // a.acting_refresh) != (ts.updates // a.acting_refresh)
+        acting = jax.tree.map(lambda n, o: jnp.where(crossed, n, o), params, ts.acting_params)
+        ts = ts.replace(
+            params=params,
+            opt_state=opt_state,
+            target_params=target,
+            acting_params=acting,
+            updates=updates,
+            skipped_updates=ts.skipped_updates + sums["skipped"],
+        )
+        return ts, sums
+
+    # --- the chunk ----------------------------------------------------------------------------
+
+    def _iteration(self, carry, _):
+        ts, sums, sample = carry
+        key, act_key, explore_key, learn_key, sample_key = jax.random.split(ts.key, 5)
+        greedy_action, _, _ = self.greedy(ts.acting_params, ts.env.obs, act_key)
+        explore_keys = jax.random.split(explore_key, self.num_envs)
+        action, explored = jax.vmap(self.explorer, in_axes=(0, 0, None))(
+            explore_keys, greedy_action, ts.updates
+        )
+        env = jax.vmap(self.env.step)(ts.env, action)
+        fresh = Transition(
+            obs=ts.env.obs,
+            action=action,
+            reward=env.reward,
+            next_obs=env.final_obs,
+            terminal=env.terminal,
+        )
+        valid = ~env.invalid
+        rb = replay.add(ts.replay, fresh, valid) if self.cfg.train.mode == "replay" else ts.replay
+        ts = ts.replace(env=env, replay=rb, key=key)
+        ts, learn = self._learn(ts, fresh, valid, learn_key)
+
+        coverage = ts.coverage
+        if self.space.index is not None:
+            coverage = coverage.at[jax.vmap(self.space.index)(action)].set(jnp.uint8(1))
+        finished = env.terminal | env.truncated
+        n_finished = jnp.sum(finished, dtype=jnp.int32)
+        ts = ts.replace(
+            coverage=coverage,
+            iterations=ts.iterations + 1,
+            env_steps=add_u64(ts.env_steps, jnp.uint32(self.num_envs)),
+            episodes=add_u64(ts.episodes, n_finished.astype(jnp.uint32)),
+        )
+        v = valid.astype(jnp.float32)
+        fell = finished & env.info.fell
+        sums = ChunkSums(
+            updates=sums.updates + learn["updates"],
+            skipped=sums.skipped + learn["skipped"],
+            loss=sums.loss + learn["loss"],
+            q=sums.q + learn["q"],
+            td_abs=sums.td_abs + learn["td_abs"],
+            transitions=sums.transitions + jnp.sum(valid, dtype=jnp.int32),
+            invalid=sums.invalid + jnp.sum(env.invalid, dtype=jnp.int32),
+            invalid_action_fields=sums.invalid_action_fields
+            + jnp.sum(env.metrics["invalid_action_fields"]),
+            explored=sums.explored + jnp.sum(explored, dtype=jnp.int32),
+            reward=sums.reward + jnp.sum(v * env.reward),
+            terms={k: sums.terms[k] + jnp.sum(v * env.metrics[k]) for k in sums.terms},
+            episodes=sums.episodes + n_finished,
+            episode_return=sums.episode_return + jnp.sum(finished * env.info.total_return),
+            falls=sums.falls + jnp.sum(fell, dtype=jnp.int32),
+            fall_actions=sums.fall_actions + jnp.sum(jnp.where(fell, env.info.steps, 0)),
+            goals=sums.goals + jnp.sum(finished & env.info.reached_goal, dtype=jnp.int32),
+        )
+        sample = self._sample_episodes(sample, env, finished, sample_key)
+        return (ts, sums, sample), None
+
+    def _sample_episodes(self, sample: EpisodeSample, env: EnvState, finished, key):
+        """Keeps the ``C`` finished episodes of highest random priority: a uniform sample of all
+        the chunk's episodes, without replacement, in fixed memory."""
+        priority = jnp.where(finished, jax.random.uniform(key, finished.shape), -1.0)
+        info = env.info
+        pool = EpisodeSample(
+            priority=jnp.concatenate([sample.priority, priority]),
+            steps=jnp.concatenate([sample.steps, info.steps]),
+            fell=jnp.concatenate([sample.fell, info.fell]),
+            reached_goal=jnp.concatenate([sample.reached_goal, info.reached_goal]),
+            total_return=jnp.concatenate([sample.total_return, info.total_return]),
+            distance=jnp.concatenate([sample.distance, info.distance]),
+            truncated=jnp.concatenate([sample.truncated, env.truncated]),
+        )
+        _, keep = jax.lax.top_k(pool.priority, sample.priority.shape[0])
+        return jax.tree.map(lambda x: x[keep], pool)
+
+    def empty_sums(self) -> ChunkSums:
+        zi, zf = jnp.int32(0), jnp.float32(0)
+        terms = {f"reward/{k}": zf for k in (*reward.TERMS, "fall")}
+        return ChunkSums(
+            updates=zi,
+            skipped=zi,
+            loss=zf,
+            q=zf,
+            td_abs=zf,
+            transitions=zi,
+            invalid=zi,
+            invalid_action_fields=zi,
+            explored=zi,
+            reward=zf,
+            terms=terms,
+            episodes=zi,
+            episode_return=zf,
+            falls=zi,
+            fall_actions=zi,
+            goals=zi,
+        )
+
+    def empty_sample(self) -> EpisodeSample:
+        c = self.cfg.train.episodes_per_chunk
+        return EpisodeSample(
+            priority=jnp.full(c, -1.0),
+            steps=jnp.zeros(c, jnp.int32),
+            fell=jnp.zeros(c, bool),
+            reached_goal=jnp.zeros(c, bool),
+            total_return=jnp.zeros(c, jnp.float32),
+            distance=jnp.zeros(c, jnp.float32),
+            truncated=jnp.zeros(c, bool),
+        )
+
+    def chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
+        """``iterations_per_chunk`` iterations in one scan. Returns the state and a dict with the
+        per-chunk ``sums``, the episode ``sample`` and the action ``coverage`` fraction."""
+        carry = (ts, self.empty_sums(), self.empty_sample())
+        (ts, sums, sample), _ = jax.lax.scan(
+            self._iteration, carry, None, length=self.cfg.train.iterations_per_chunk
+        )
+        coverage = jnp.sum(ts.coverage, dtype=jnp.int32) / self.space.num_actions
+        return ts, {"sums": sums, "sample": sample, "coverage": coverage}
+
+    # --- host side ----------------------------------------------------------------------------
+
+    @staticmethod
+    def summarise(out: dict) -> dict:
+        """Per-chunk means from a chunk's device sums (``None`` where nothing was counted)."""
+        s = jax.tree.map(np.asarray, out["sums"])
+
+        def ratio(num, den):
+            return float(num) / float(den) if int(den) > 0 else None
+
+        metrics = {
+            "loss": ratio(s.loss, s.updates),
+            "q_mean": ratio(s.q, s.updates),
+            "td_error_abs": ratio(s.td_abs, s.updates),
+            "chunk_updates": int(s.updates),
+            "skipped_updates_chunk": int(s.skipped),
+            "reward_mean": ratio(s.reward, s.transitions),
+            "episodes_chunk": int(s.episodes),
+            "episode_return_mean": ratio(s.episode_return, s.episodes),
+            "actions_before_fall_mean": ratio(s.fall_actions, s.falls),
+            "fall_rate": ratio(s.falls, s.episodes),
+            "goal_rate": ratio(s.goals, s.episodes),
+            "explored_fraction": ratio(s.explored, s.transitions + s.invalid),
+            "invalid_transitions": int(s.invalid),
+            "invalid_action_fields": int(s.invalid_action_fields),
+            "action_coverage": float(out["coverage"]),
+        }
+        for name, value in s.terms.items():
+            metrics[name] = ratio(value, s.transitions)
+        return metrics
+
+    @staticmethod
+    def episodes(out: dict) -> list[dict]:
+        """The sampled finished episodes of a chunk, one dict each (episodes.jsonl lines)."""
+        e = jax.tree.map(np.asarray, out["sample"])
+        rows = []
+        for i in np.flatnonzero(e.priority >= 0):
+            rows.append(
+                {
+                    "actions": int(e.steps[i]),
+                    "fell": bool(e.fell[i]),
+                    "reached_goal": bool(e.reached_goal[i]),
+                    "truncated": bool(e.truncated[i]),
+                    "return": float(e.total_return[i]),
+                    "final_distance": float(e.distance[i]),
+                    # the safeguard (step-generator issue) is not in the low-level phase yet
+                    "dangerous_attempts": 0,
+                }
+            )
+        return rows
+
+
+def _strip_empty(tree):
+    """Orbax cannot store arrays with no elements (MJX data has several): drop them."""
+    return jax.tree.map(lambda x: None if np.prod(x.shape) == 0 else x, tree)
+
+
+def _fill_empty(stripped, template):
+    """Puts back the empty arrays ``_strip_empty`` dropped, from the abstract state."""
+    leaves, treedef = jax.tree.flatten(template)
+    kept = iter(jax.tree.leaves(stripped))
+    out = [
+        jnp.zeros(leaf.shape, leaf.dtype) if np.prod(leaf.shape) == 0 else next(kept)
+        for leaf in leaves
+    ]
+    return treedef.unflatten(out)
+
+
+def save_state(ckpts, state: TrainState, cfg: Config) -> None:
+    """Saves the full state under its update count, the replay memory too unless
+    ``train.save_replay`` is false (then a resumed run refills it)."""
+    if not cfg.train.save_replay:
+        state = state.replace(replay=None)
+    ckpts.save(int(state.updates), _strip_empty(state))
+
+
+def restore_state(ckpts, abstract: TrainState, trainer: Trainer, cfg: Config, step=None):
+    """The state of checkpoint ``step`` (the latest when None), shaped like ``abstract``."""
+    template = abstract if cfg.train.save_replay else abstract.replace(replay=None)
+    restored = _fill_empty(ckpts.restore(_strip_empty(template), step), template)
+    if not cfg.train.save_replay:
+        empty = jax.jit(trainer.init)(jax.random.PRNGKey(0)).replay
+        restored = restored.replace(replay=empty)
+    return restored
+
+
+def make_train(cfg: Config, env: LowLevelEnv | None = None) -> Trainer:
+    """The trainer of a resolved config (``mjxwalk.config.resolve``)."""
+    return Trainer(cfg, env)
+
+
+def chunks_needed(trainer: Trainer, total_updates: int) -> int:
+    """Chunks that reach ``total_updates`` once the replay memory is warm (a lower bound)."""
+    return math.ceil(total_updates / max(1, trainer.updates_per_chunk_max))
+
+
+__all__ = [
+    "ActionSpace",
+    "TrainState",
+    "Trainer",
+    "Transition",
+    "add_u64",
+    "base3_index",
+    "make_train",
+    "u64_value",
+]
