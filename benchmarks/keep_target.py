@@ -139,18 +139,19 @@ def run_variant(env: LowLevelEnv, num_envs: int, steps: int, seed: int) -> dict:
     sag_end = trace["sag"][-1][survivors]
     wander_end = trace["wander"][-1][survivors]
 
-    def mean_or_nan(x):
-        return float(np.mean(x)) if x.size else float("nan")
+    # None, not NaN, where no env is left to average: NaN is not JSON.
+    def mean_or_none(x):
+        return float(np.mean(x)) if x.size else None
 
-    def max_or_nan(x):
-        return float(np.max(x)) if x.size else float("nan")
+    def max_or_none(x):
+        return float(np.max(x)) if x.size else None
 
     timeline = {}
     for seconds in TIMELINE_S:
         index = round(seconds / env.period) - 1
         if 0 <= index < steps:
             alive = mine[index]
-            timeline[f"{seconds:g}"] = mean_or_nan(trace["sag"][index][alive])
+            timeline[f"{seconds:g}"] = mean_or_none(trace["sag"][index][alive])
     return {
         "keep_target": cfg.env.keep_target,
         "command_base": cfg.env.command_base,
@@ -168,15 +169,15 @@ def run_variant(env: LowLevelEnv, num_envs: int, steps: int, seed: int) -> dict:
             else None
         ),
         "survivors": int(survivors.sum()),
-        "drift_max_m": max_or_nan(np.abs(dz[mine])),
-        "drop_max_m": max_or_nan(-dz[mine]),
-        "rise_max_m": max_or_nan(dz[mine]),
-        "final_dz_mean_m": mean_or_nan((trace["z"][-1] - z0)[survivors]),
-        "sag_mean_rad": mean_or_nan(sag_end),
-        "sag_max_rad": max_or_nan(sag_end),
-        "wander_mean_rad": mean_or_nan(wander_end),
+        "drift_max_m": max_or_none(np.abs(dz[mine])),
+        "drop_max_m": max_or_none(-dz[mine]),
+        "rise_max_m": max_or_none(dz[mine]),
+        "final_dz_mean_m": mean_or_none((trace["z"][-1] - z0)[survivors]),
+        "sag_mean_rad": mean_or_none(sag_end),
+        "sag_max_rad": max_or_none(sag_end),
+        "wander_mean_rad": mean_or_none(wander_end),
         # Where the sag had got to when each env's first episode ended (at the end if it did not).
-        "sag_last_mean_rad": mean_or_nan(trace["sag"][last[last >= 0], np.flatnonzero(last >= 0)]),
+        "sag_last_mean_rad": mean_or_none(trace["sag"][last[last >= 0], np.flatnonzero(last >= 0)]),
         "start_sag_mean_rad": float(
             np.mean(np.abs(np.asarray(start.data.qpos[:, t.walking_qpos_adr]) - np.asarray(stand)))
         ),
@@ -226,7 +227,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def _fmt(value, spec: str) -> str:
-    if value is None or (isinstance(value, float) and np.isnan(value)):
+    if value is None:
         return "—"
     return format(value, spec)
 

@@ -269,8 +269,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument(
         "--settle-s",
         type=float,
-        default=2.0,
-        help="simulated seconds every stage steps, untimed, before timing (default 2)",
+        default=4.0,
+        help="simulated seconds every stage steps, untimed, before timing (default 4)",
     )
     parser.add_argument(
         "--config", type=Path, default=DEFAULT_CONFIG, help="YAML config (configs/low_level.yaml)"

@@ -74,7 +74,15 @@ def load_config(args: argparse.Namespace, backend: str):
     if args.resume:
         if not args.run_dir:
             raise UserError("--resume needs --run-dir, the run folder to continue")
+        if not Path(args.run_dir).is_dir():
+            raise UserError(f"cannot resume {args.run_dir}: no such folder")
         saved = rundir.saved_config(args.run_dir)
+        for assignment in args.overrides:
+            key = assignment.split("=", 1)[0].strip()
+            if key not in RESUMABLE_CHANGES:
+                raise UserError(
+                    f"--set {key} cannot change on --resume (only {', '.join(RESUMABLE_CHANGES)})"
+                )
         cfg = config_lib.from_dict(saved, args.overrides)
         if args.config:
             given = config_lib.resolve(

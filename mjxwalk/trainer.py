@@ -61,6 +61,20 @@ class TrainState:
     coverage: jax.Array  # uint8 (3**15,) at the low level: 1 for each action taken at least once
 
 
+def make_transition(before: EnvState, action: jax.Array, after: EnvState) -> Transition:
+    """The transition of one step. ``next_obs`` is the observation the step reached
+    (``final_obs``), never the next episode's first one, so a time-limit truncation bootstraps
+    from where the robot really was; only ``terminal`` (fell or reached the goal) stops the
+    bootstrap."""
+    return Transition(
+        obs=before.obs,
+        action=action,
+        reward=after.reward,
+        next_obs=after.final_obs,
+        terminal=after.terminal,
+    )
+
+
 def add_u64(counter: jax.Array, amount: jax.Array) -> jax.Array:
     """Adds a non-negative ``amount`` (< 2**32) to a (high, low) uint32 pair, carrying."""
     low = counter[1] + amount.astype(jnp.uint32)
@@ -325,13 +339,7 @@ class Trainer:
             explore_keys, greedy_action, ts.updates
         )
         env = jax.vmap(self.env.step)(ts.env, action)
-        fresh = Transition(
-            obs=ts.env.obs,
-            action=action,
-            reward=env.reward,
-            next_obs=env.final_obs,
-            terminal=env.terminal,
-        )
+        fresh = make_transition(ts.env, action, env)
         valid = ~env.invalid
         rb = replay.add(ts.replay, fresh, valid) if self.cfg.train.mode == "replay" else ts.replay
         ts = ts.replace(env=env, replay=rb, key=key)

@@ -1,6 +1,8 @@
-"""Config validation, and the train CLI: one-line errors for bad input, the demo on good input."""
+"""Config validation, and the train CLI's one-line errors for bad input."""
 
 from __future__ import annotations
+
+import re
 
 import pytest
 import yaml
@@ -13,23 +15,38 @@ from .conftest import REPO, TINY_CONFIG, run_python
 def test_shipped_configs_load():
     cfg = config_lib.load(REPO / "configs" / "low_level.yaml")
     assert cfg.phase == "low_level"
-    assert cfg.env.num_envs == 256 and cfg.sim.contacts == "full"
+    assert cfg.env.num_envs == "auto" and cfg.sim.contacts == "full"
+    # the paper's settings (Sec. 3.6, 4.2)
+    assert (cfg.env.control_hz, cfg.env.step_fraction, cfg.env.history) == (2.0, 0.05, 10)
+    assert (cfg.env.episode_seconds, cfg.env.goal_square) == (600.0, 20.0)
+    assert cfg.reward.max_total == 150.0 and cfg.reward.scale == 0.25
+    assert cfg.agent.gamma == 0.5 and cfg.train.epsilon_start == 0.75
+    assert config_lib.resolve(cfg, "cpu").env.num_envs == 16
+    assert config_lib.resolve(cfg, "gpu").env.num_envs == 4096
 
 
 def test_overrides_are_parsed_as_yaml_and_validated():
-    cfg = config_lib.load(TINY_CONFIG, ["env.num_envs=16", "sim.joint_noise=0", "demo.seconds=3"])
+    cfg = config_lib.load(
+        TINY_CONFIG, ["env.num_envs=16", "sim.joint_noise=0", "agent.hidden=[8, 4]"]
+    )
     assert cfg.env.num_envs == 16
     assert cfg.sim.joint_noise == 0.0 and isinstance(cfg.sim.joint_noise, float)
-    assert cfg.demo.seconds == 3.0
-    assert config_lib.to_dict(cfg)["env"] == {"num_envs": 16}
+    assert cfg.agent.hidden == (8, 4)
+    assert config_lib.to_dict(cfg)["agent"]["hidden"] == [8, 4]
+    assert config_lib.to_dict(cfg)["env"]["num_envs"] == 16
 
 
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        (["env.num_envs=0"], "config.env.num_envs must be >= 1, got 0"),
-        (["env.num_envs=1.5"], "config.env.num_envs must be int, got 1.5"),
-        (["env.num_envs=true"], "config.env.num_envs must be int, got True"),
+        (["env.num_envs=0"], "config.env.num_envs must be >= 1 or 'auto', got 0"),
+        (["env.num_envs=1.5"], "config.env.num_envs must be int or str, got 1.5"),
+        (["env.num_envs=true"], "config.env.num_envs must be int or str, got True"),
+        (["env.num_envs=many"], "config.env.num_envs must be >= 1 or 'auto', got 'many'"),
+        (["agent.learning_rate=-0.1"], "config.agent.learning_rate must be > 0, got -0.1"),
+        (["agent.hidden=[8, x]"], "config.agent.hidden[1] must be int, got 'x'"),
+        (["env.keep_target=drift"], "config.env.keep_target must be one of"),
+        (["train.min_replay=100", "train.replay_capacity=10"], "must not exceed replay_capacity"),
         (["sim.contacts=hands"], "config.sim.contacts must be one of"),
         (["phase=walking"], "config.phase must be one of"),
         (["env.nums=3"], "unknown key config.env.nums"),
@@ -39,7 +56,7 @@ def test_overrides_are_parsed_as_yaml_and_validated():
     ],
 )
 def test_bad_values_name_the_key(overrides, message):
-    with pytest.raises(config_lib.ConfigError, match=message.replace(".", r"\.")):
+    with pytest.raises(config_lib.ConfigError, match=re.escape(message)):
         config_lib.load(TINY_CONFIG, overrides)
 
 
@@ -62,21 +79,40 @@ def test_bad_files(tmp_path):
         (["--config", "no/such.yaml"], "mjxwalk.train: error: config file not found: no/such.yaml"),
         (
             ["--config", str(TINY_CONFIG), "--set", "env.num_envs=-2"],
-            "mjxwalk.train: error: config.env.num_envs must be >= 1, got -2",
+            "mjxwalk.train: error: config.env.num_envs must be >= 1 or 'auto', got -2",
+        ),
+        (
+            ["--config", str(TINY_CONFIG), "--set", "agent.widths=3"],
+            "mjxwalk.train: error: unknown key config.agent.widths (known: acting_refresh,"
+            " activation, gamma, grad_clip, hidden, l1, l2, learning_rate, optimizer,"
+            " target_refresh)",
+        ),
+        (
+            ["--config", str(TINY_CONFIG), "--set", "train.minibatch=big"],
+            "mjxwalk.train: error: config.train.minibatch must be int, got 'big'",
+        ),
+        (
+            ["--config", str(TINY_CONFIG), "--set", "agent.learning_rate=-1"],
+            "mjxwalk.train: error: config.agent.learning_rate must be > 0, got -1.0",
+        ),
+        (
+            ["--resume"],
+            "mjxwalk.train: error: cannot resume {run}: no such folder",
         ),
     ],
 )
-def test_train_cli_bad_input_is_one_line_exit_2(args, message):
-    result = run_python("-m", "mjxwalk.train", *args)
+def test_train_cli_bad_input_is_one_line_exit_2_and_no_run_folder(tmp_path, args, message):
+    run_dir = tmp_path / "run"
+    result = run_python("-m", "mjxwalk.train", *args, "--run-dir", str(run_dir))
     assert result.returncode == 2
-    assert result.stderr.strip() == message
+    assert result.stderr.strip() == message.format(run=run_dir)
     assert "Traceback" not in result.stderr
+    assert not run_dir.exists()
 
 
-def test_train_cli_runs_the_standing_demo_on_the_tiny_config():
-    result = run_python("-m", "mjxwalk.train", "--config", str(TINY_CONFIG))
-    assert result.returncode == 0, result.stderr[-2000:]
-    out = result.stdout
-    assert "trainer is not implemented yet" in out
-    assert "t=   1.0 s  standing 4/4" in out
-    assert "done: 4/4 standing" in out and "all states finite: True" in out
+def test_bare_config_names_resolve_against_configs():
+    from mjxwalk.train import config_path
+
+    assert config_path("low_level.yaml") == REPO / "configs" / "low_level.yaml"
+    assert config_path("low_level") == REPO / "configs" / "low_level.yaml"
+    assert config_path("nowhere/low_level.yaml").as_posix() == "nowhere/low_level.yaml"

@@ -1,0 +1,222 @@
+"""The trainer: the CLI end to end, exact resume, stop signals, guards and counters."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import yaml
+
+from mjxwalk import config as config_lib
+from mjxwalk import trainer as trainer_lib
+from mjxwalk.checkpoint import Checkpoints
+from mjxwalk.env import actions
+from mjxwalk.metrics_log import read_jsonl
+
+from .conftest import REPO, TINY_CONFIG, run_python
+
+
+def train_cli(*args, timeout=900):
+    result = run_python("-m", "mjxwalk.train", "--config", str(TINY_CONFIG), *args, timeout=timeout)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result
+
+
+@pytest.fixture(scope="session")
+def runs(tmp_path_factory):
+    """Run A: 8 updates straight. Run B: 4 updates, then resumed to 8."""
+    root = tmp_path_factory.mktemp("runs")
+    a, b = root / "a", root / "b"
+    out_a = train_cli("--run-dir", str(a))
+    out_b1 = train_cli("--run-dir", str(b), "--set", "train.total_updates=4")
+    out_b2 = run_python(
+        "-m", "mjxwalk.train", "--run-dir", str(b), "--resume", "--set", "train.total_updates=8"
+    )
+    assert out_b2.returncode == 0, out_b2.stderr[-3000:]
+    return {"a": a, "b": b, "out_a": out_a, "out_b1": out_b1, "out_b2": out_b2}
+
+
+@pytest.fixture(scope="session")
+def tiny_trainer(low_env):
+    return trainer_lib.make_train(low_env.env.config, low_env.env)
+
+
+@pytest.fixture(scope="session")
+def abstract_state(tiny_trainer, tiny_config):
+    return jax.eval_shape(tiny_trainer.init, jax.random.PRNGKey(tiny_config.seed))
+
+
+def restore(run_dir, abstract, trainer, step=None):
+    with Checkpoints(run_dir / "checkpoints", read_only=True) as ckpts:
+        return trainer_lib.restore_state(ckpts, abstract, trainer, trainer.cfg, step)
+
+
+def test_cli_run_writes_metrics_episodes_config_and_checkpoints(
+    runs, tiny_trainer, abstract_state, tiny_config
+):
+    run = runs["a"]
+    assert "budget reached: 8 updates, 16 env steps" in runs["out_a"].stdout
+    assert "compiled in" in runs["out_a"].stdout
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert saved == config_lib.to_dict(tiny_config)
+    metrics = read_jsonl(run / "metrics.jsonl")
+    assert [m["update"] for m in metrics] == [4, 8]
+    assert [m["env_steps"] for m in metrics] == [8, 16]
+    for m in metrics:
+        for key in ("loss", "q_mean", "reward_mean", "updates_per_s", "env_steps_per_s"):
+            assert np.isfinite(m[key]), key
+        for term in ("time", "distance", "angle", "gradual", "stability", "joint_angle"):
+            assert np.isfinite(m[f"reward/{term}"])
+        # at most one new action per agent step (the map holds float32 fractions)
+        taken = round(m["action_coverage"] * actions.NUM_ACTIONS)
+        assert 1 <= taken <= m["env_steps"]
+        assert m["skipped_updates"] == 0
+        # no finished episode means null, never a made-up number
+        if m["episodes_chunk"] == 0:
+            assert m["episode_return_mean"] is None and m["goal_rate"] is None
+    episodes = read_jsonl(run / "episodes.jsonl")
+    assert len(episodes) == metrics[-1]["episodes"]
+    for e in episodes:
+        assert e["actions"] >= 1 and np.isfinite(e["return"]) and np.isfinite(e["final_distance"])
+        assert e["fell"] or e["reached_goal"] or e["truncated"]
+    assert any((run / "tb").iterdir())
+    assert sorted(int(p.name) for p in (run / "checkpoints").iterdir()) == [4, 8]
+
+    final = restore(run, abstract_state, tiny_trainer)
+    assert int(final.updates) == 8 and trainer_lib.u64_value(final.env_steps) == 16
+    initial = jax.jit(tiny_trainer.init)(jax.random.PRNGKey(tiny_config.seed))
+    moved = jax.tree.map(lambda x, y: bool(jnp.any(x != y)), final.params, initial.params)
+    assert all(jax.tree.leaves(moved))
+    # the acting copy was refreshed at update 8 (acting_refresh: 2)
+    same = jax.tree.map(lambda x, y: bool(jnp.all(x == y)), final.acting_params, final.params)
+    assert all(jax.tree.leaves(same))
+
+
+def test_resume_continues_exactly(runs, tiny_trainer, abstract_state):
+    """4 updates, stop, resume for 4 more: the same state, bit for bit, as 8 straight."""
+    assert "resumed from checkpoint 4 (4 updates)" in runs["out_b2"].stdout
+    straight = restore(runs["a"], abstract_state, tiny_trainer)
+    resumed = restore(runs["b"], abstract_state, tiny_trainer)
+    for name in ("params", "opt_state", "acting_params", "replay", "key", "coverage"):
+        equal = jax.tree.map(
+            lambda x, y: bool(jnp.array_equal(x, y, equal_nan=True)),
+            getattr(straight, name),
+            getattr(resumed, name),
+        )
+        assert all(jax.tree.leaves(equal)), name
+    np.testing.assert_array_equal(straight.env.obs, resumed.env.obs)
+    metrics_b = read_jsonl(runs["b"] / "metrics.jsonl")
+    assert [m["update"] for m in metrics_b] == [4, 8]
+
+
+def test_existing_run_folder_is_refused_and_untouched(runs):
+    run = runs["a"]
+    before = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in run.rglob("*") if p.is_file()}
+    result = run_python("-m", "mjxwalk.train", "--config", str(TINY_CONFIG), "--run-dir", str(run))
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        f"mjxwalk.train: error: run folder {run} already exists; pass --resume to continue it"
+        " or --overwrite to replace it"
+    )
+    after = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in run.rglob("*") if p.is_file()}
+    assert after == before
+
+
+def test_resume_refuses_other_changes(runs):
+    result = run_python(
+        "-m", "mjxwalk.train", "--run-dir", str(runs["b"]), "--resume", "--set", "agent.gamma=0.9"
+    )
+    assert result.returncode == 2
+    assert "--set agent.gamma cannot change on --resume" in result.stderr
+
+
+def test_sigterm_saves_a_checkpoint_and_exits_0(tmp_path, runs):
+    run = tmp_path / "long"
+    cmd = [sys.executable, "-m", "mjxwalk.train", "--config", str(TINY_CONFIG)]
+    cmd += ["--run-dir", str(run), "--set", "train.total_updates=100000"]
+    proc = subprocess.Popen(
+        cmd,
+        cwd=REPO,
+        env=dict(os.environ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline:
+            metrics = run / "metrics.jsonl"
+            if metrics.exists() and metrics.read_text().count("\n") >= 2:
+                break
+            time.sleep(0.5)
+        else:
+            pytest.fail("the run wrote no metrics within 600 s")
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err[-3000:]
+    assert "stop requested" in out
+    last = read_jsonl(run / "metrics.jsonl")[-1]["update"]
+    steps = sorted(int(p.name) for p in (run / "checkpoints").iterdir())
+    assert steps[-1] == last
+
+
+def test_non_finite_loss_skips_the_update(tiny_trainer, abstract_state, runs):
+    state = restore(runs["a"], abstract_state, tiny_trainer)
+    batch = jax.tree.map(lambda x: x[:8], state.replay.storage)
+    poisoned = batch.replace(reward=batch.reward.at[3].set(jnp.nan))
+    step = jax.jit(tiny_trainer.update_step)
+    key = jax.random.PRNGKey(0)
+    params, opt, skipped, _ = step(state.params, state.opt_state, state.params, poisoned, key)
+    assert bool(skipped)
+    same = jax.tree.map(lambda x, y: bool(jnp.array_equal(x, y)), params, state.params)
+    assert all(jax.tree.leaves(same))
+    params, _, skipped, aux = step(state.params, state.opt_state, state.params, batch, key)
+    assert not bool(skipped) and np.isfinite(float(aux["cost"]))
+    moved = jax.tree.map(lambda x, y: bool(jnp.any(x != y)), params, state.params)
+    assert any(jax.tree.leaves(moved))
+
+
+def test_truncated_transition_bootstraps_from_the_final_observation(low_env):
+    env = low_env.env
+    start = low_env.reset(jax.random.split(jax.random.PRNGKey(7), low_env.batch))
+    state = start.replace(steps=start.steps.at[1].set(env.max_steps - 1))
+    keep = jnp.zeros(low_env.batch, jnp.uint32)
+    after = low_env.step(state, keep)
+    tr = trainer_lib.make_transition(state, keep, after)
+    assert bool(after.truncated[1]) and not bool(tr.terminal[1])
+    np.testing.assert_array_equal(tr.next_obs[1], after.final_obs[1])
+    assert not np.allclose(tr.next_obs[1], after.obs[1])  # not the next episode's start
+    np.testing.assert_array_equal(tr.obs, state.obs)
+
+
+def test_u64_counter_carries():
+    c = jnp.array([0, 2**32 - 1], jnp.uint32)
+    c = trainer_lib.add_u64(c, jnp.uint32(1))
+    np.testing.assert_array_equal(c, [1, 0])
+    c = trainer_lib.add_u64(c, jnp.uint32(4096))
+    assert trainer_lib.u64_value(c) == 2**32 + 4096
+    big = jnp.array([3, 2**32 - 100], jnp.uint32)
+    assert trainer_lib.u64_value(trainer_lib.add_u64(big, jnp.uint32(200))) == 4 * 2**32 + 100
+
+
+def test_base3_index():
+    idx = trainer_lib.base3_index
+    enc = actions.encode
+    assert int(idx(enc(jnp.zeros(15)))) == 0
+    assert int(idx(enc(jnp.zeros(15).at[0].set(1.0)))) == 1
+    assert int(idx(enc(jnp.zeros(15).at[0].set(-1.0)))) == 2
+    assert int(idx(enc(jnp.zeros(15).at[1].set(1.0)))) == 3
+    assert int(idx(enc(-jnp.ones(15)))) == 3**15 - 1
+    codes = jax.vmap(actions.random_code)(jax.random.split(jax.random.PRNGKey(0), 2000))
+    indices = np.asarray(jax.vmap(idx)(codes))
+    assert len(np.unique(indices)) == len(np.unique(np.asarray(codes)))
