@@ -1,4 +1,4 @@
-"""Throughput by stage: bare physics, the low-level env on top of it, and (later) training.
+"""Throughput by stage: bare physics, the low-level env on top of it, and the training chunk.
 
 For each batch size, in one process on the default JAX device:
 
@@ -12,8 +12,10 @@ For each batch size, in one process on the default JAX device:
   (a ``lax.scan`` over steps). Reported as env steps/s, its physics-steps equivalent, and
   env / bare: the share of the time left to physics once the observation, the reward and the
   auto-reset (computed every step, taken or not) are added.
-- **training**: the hook ``measure_training`` (training env steps/s, updates/s, training / bare),
-  filled in once the trainer exists.
+- **training**: ``Trainer.chunk`` for the same batch (greedy selection with 45 Q-evaluations per
+  env, epsilon-greedy, env steps, replay writes and ``train.updates_per_iteration`` TD updates
+  per iteration), ``--env-steps`` iterations per call. Reported as training env steps/s,
+  updates/s, and training / bare: the cost of learning on top of physics.
 
 Each program is compiled once (timed apart; with the persistent cache on, a cached program shows
 its load time) and warmed up by stepping ``--settle-s`` of simulated time (a settled robot steps
@@ -232,23 +234,60 @@ def prepare_env(
     )
 
 
-# --- training stage hook ----------------------------------------------------------------------
-
-
 def measure_training(
     env: LowLevelEnv, cfg: config_lib.Config, batch: int, env_steps: int, settle_s: float
 ) -> Stage | None:
-    """TRAINING STAGE HOOK: to be filled in once the trainer exists (the trainer issue).
+    """The whole training chunk: ``env_steps`` iterations of greedy selection (45 Q-evaluations
+    per env), exploration, env steps, replay writes and ``train.updates_per_iteration`` TD updates
+    (each with the greedy builder on the minibatch's next states), in one jitted scan.
 
-    Expected to return, like ``prepare_env``, a compiled and warmed-up ``Stage`` whose ``call``
-    runs ``env_steps`` training iterations (action selection, env steps, replay writes and learner
-    updates) and whose ``rates`` give at least ``env_steps_per_s`` (env steps collected per second
-    of training) and ``updates_per_s`` (learner gradient updates per second); ``main`` adds
-    ``vs_bare`` (training / bare). Returning ``None`` leaves the columns empty.
+    The trainer is built for this batch and ``iterations_per_chunk = env_steps``; the warm-up calls
+    fill the replay memory past ``train.min_replay`` so that every timed call updates.
     """
-    del env, cfg, batch, env_steps, settle_s
-    print("training stage: not implemented yet (trainer issue)", flush=True)
-    return None
+    from mjxwalk import trainer as trainer_lib
+
+    run_cfg = dataclasses.replace(
+        cfg,
+        env=dataclasses.replace(cfg.env, num_envs=batch),
+        train=dataclasses.replace(cfg.train, iterations_per_chunk=env_steps),
+    )
+    trainer = trainer_lib.make_train(run_cfg, env)
+    state = jax.block_until_ready(jax.jit(trainer.init)(jax.random.PRNGKey(cfg.seed)))
+    t0 = time.perf_counter()
+    run = jax.jit(trainer.chunk, donate_argnums=0).lower(state).compile()
+    compile_s = time.perf_counter() - t0
+    box = {"state": state, "updates": 0}
+
+    def call():
+        before = int(box["state"].updates)
+        box["state"], _ = run(box["state"])
+        box["updates"] = int(jax.block_until_ready(box["state"].updates)) - before
+
+    warm = max(
+        settle_calls(env, settle_s, env_steps),
+        math.ceil((cfg.train.min_replay + 1) / (batch * env_steps)) + 1,
+    )
+    for _ in range(warm):
+        call()
+
+    def rates(seconds):
+        rate = batch * env_steps / seconds
+        return {
+            "env_steps_per_s": rate,
+            "physics_steps_per_s": rate * env.substeps,
+            "updates_per_s": box["updates"] / seconds,
+            "updates_per_call": box["updates"],
+        }
+
+    def checks():
+        final = box["state"]
+        return {
+            "skipped_updates": int(final.skipped_updates),
+            "minibatch": cfg.train.minibatch,
+            "updates_per_iteration": cfg.train.updates_per_iteration,
+        }
+
+    return Stage(call=call, info={"compile_s": compile_s}, rates=rates, checks=checks)
 
 
 # --- driver -----------------------------------------------------------------------------------
