@@ -66,7 +66,7 @@ def run_python(*args: str, timeout: float = 600):
 
 @pytest.fixture(scope="session")
 def chunked_rollout(tiny_config, mj_model, mjx_model, atlas_tables):
-    """``run(model, seconds)``: the tiny config's batch rolled out in its 0.5 s chunks.
+    """``run(model, seconds)``: the tiny config's batch rolled out in 0.5 s chunks.
 
     Every call reuses one compiled chunk (the model is an argument), so standing and falling share
     it. Returns the trace dict with arrays of shape (samples, batch) and the sample times (s).
@@ -76,7 +76,7 @@ def chunked_rollout(tiny_config, mj_model, mjx_model, atlas_tables):
     from mjxwalk import sim
 
     dt = mj_model.opt.timestep
-    chunk = round(tiny_config.demo.report_every_s / dt)
+    chunk = round(0.5 / dt)  # one command period, as the env steps
     every = sim.trace_interval(chunk)
     start = sim.perturbed_stand(
         mj_model,
