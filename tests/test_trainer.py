@@ -220,3 +220,47 @@ def test_base3_index():
     codes = jax.vmap(actions.random_code)(jax.random.split(jax.random.PRNGKey(0), 2000))
     indices = np.asarray(jax.vmap(idx)(codes))
     assert len(np.unique(indices)) == len(np.unique(np.asarray(codes)))
+
+
+def test_paper_mode_updates_once_per_valid_transition(low_env, runs, abstract_state):
+    """``train.mode: paper``: no replay, one update per new transition in arrival order."""
+    import dataclasses
+
+    cfg = low_env.env.config
+    paper = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, mode="paper"))
+    trainer = trainer_lib.make_train(paper, low_env.env)
+    replayed = trainer_lib.make_train(cfg, low_env.env)
+    state = restore(runs["a"], abstract_state, replayed)
+    fresh = jax.tree.map(lambda x: x[: low_env.batch], state.replay.storage)
+    valid = jnp.array([True, False, True, True])
+    learn = jax.jit(trainer._learn)
+    after, sums = learn(state, fresh, valid, jax.random.PRNGKey(1))
+    assert int(sums["updates"]) == 3 and int(after.updates) == int(state.updates) + 3
+    # the same three single-transition updates, one after the other, by hand
+    params, opt = state.params, state.opt_state
+    keys = jax.random.split(jax.random.PRNGKey(1), low_env.batch)
+    step = jax.jit(trainer.update_step)
+    for i in (0, 2, 3):
+        one = jax.tree.map(lambda x, i=i: x[i : i + 1], fresh)
+        params, opt, skipped, _ = step(params, opt, params, one, keys[i])
+        assert not bool(skipped)
+    close = jax.tree.map(lambda x, y: bool(jnp.allclose(x, y, atol=1e-6)), after.params, params)
+    assert all(jax.tree.leaves(close))
+
+
+def test_checkpoint_without_replay_restores_an_empty_memory(tmp_path, low_env, runs):
+    import dataclasses
+
+    cfg = low_env.env.config
+    lean_cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, save_replay=False))
+    trainer = trainer_lib.make_train(lean_cfg, low_env.env)
+    abstract = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
+    full = restore(runs["a"], abstract, trainer_lib.make_train(cfg, low_env.env))
+    with Checkpoints(tmp_path / "ckpt") as ckpts:
+        trainer_lib.save_state(ckpts, full, lean_cfg)
+    with Checkpoints(tmp_path / "ckpt", read_only=True) as ckpts:
+        back = trainer_lib.restore_state(ckpts, abstract, trainer, lean_cfg)
+    assert int(back.replay.size) == 0 and int(full.replay.size) > 0
+    same = jax.tree.map(lambda x, y: bool(jnp.array_equal(x, y)), back.params, full.params)
+    assert all(jax.tree.leaves(same))
+    assert int(back.updates) == int(full.updates)
