@@ -23,26 +23,6 @@ from mjxwalk.metrics_log import read_jsonl
 from .conftest import REPO, TINY_CONFIG, run_python
 
 
-def train_cli(*args, timeout=900):
-    result = run_python("-m", "mjxwalk.train", "--config", str(TINY_CONFIG), *args, timeout=timeout)
-    assert result.returncode == 0, result.stderr[-3000:]
-    return result
-
-
-@pytest.fixture(scope="session")
-def runs(tmp_path_factory):
-    """Run A: 8 updates straight. Run B: 4 updates, then resumed to 8."""
-    root = tmp_path_factory.mktemp("runs")
-    a, b = root / "a", root / "b"
-    out_a = train_cli("--run-dir", str(a))
-    out_b1 = train_cli("--run-dir", str(b), "--set", "train.total_updates=4")
-    out_b2 = run_python(
-        "-m", "mjxwalk.train", "--run-dir", str(b), "--resume", "--set", "train.total_updates=8"
-    )
-    assert out_b2.returncode == 0, out_b2.stderr[-3000:]
-    return {"a": a, "b": b, "out_a": out_a, "out_b1": out_b1, "out_b2": out_b2}
-
-
 @pytest.fixture(scope="session")
 def tiny_trainer(low_env):
     return trainer_lib.make_train(low_env.env.config, low_env.env)
