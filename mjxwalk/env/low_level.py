@@ -5,6 +5,7 @@ trainer ``vmap``s them. One ``step`` lasts one command period (0.5 s at the defa
 turns the action into servo targets (the Command Generator, Sec. 3.6.5), holds them over the
 physics sub-steps inside one ``lax.scan`` (the Loop Control), then measures the state, the reward
 and the end of the episode (End Control), and resets a finished episode in place.
+``step_traced`` does the same and also returns the poses in between, for video playback.
 
 Episode ends:
 
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 
 import jax
 import jax.numpy as jnp
@@ -193,15 +195,37 @@ class LowLevelEnv:
         ctrl = data.ctrl.at[t.walking_actuators].set(target)
         return ctrl.at[t.held_actuators].set(t.stand_ctrl[t.held_actuators])
 
-    def _physics(self, data: mjx.Data) -> mjx.Data:
+    def _physics(self, data: mjx.Data, every: int | None = None):
+        """The physics sub-steps of one command period, then one forward pass.
+
+        Args:
+            data: The state after the new ``ctrl`` is set.
+            every: With None (what ``step`` uses), no trace. Otherwise ``qpos`` is also recorded
+                after sub-steps ``every``, ``2 * every``, ..., ``substeps``; it must divide
+                ``substeps``.
+
+        Returns:
+            ``(data, trace)``: ``trace`` is None, or float (substeps // every, nq).
+        """
+
         def substep(d, _):
             return mjx.step(self.mjx_model, d), None
 
-        data, _ = jax.lax.scan(substep, data, None, length=self.substeps)
+        if every is None:
+            # step's own program: one flat scan, exactly as before tracing existed
+            data, _ = jax.lax.scan(substep, data, None, length=self.substeps)
+            trace = None
+        else:
+
+            def block(d, _):
+                d, _ = jax.lax.scan(substep, d, None, length=every)
+                return d, d.qpos
+
+            data, trace = jax.lax.scan(block, data, None, length=self.substeps // every)
         # mjx.step leaves the derived quantities (body poses, contacts, forces, accelerations) at
         # the state before its last integration; one forward pass (about 1% of the 100 steps)
         # makes everything the observation reads belong to the final qpos and qvel.
-        return mjx.forward(self.mjx_model, data)
+        return mjx.forward(self.mjx_model, data), trace
 
     def _rewards(self, features, directions, previous, time_s, start_distance):
         t = self.tables
@@ -274,10 +298,39 @@ class LowLevelEnv:
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
         """One command period under ``action`` (a uint32 code, see ``mjxwalk.env.actions``)."""
+        return self._step(state, action, None)[0]
+
+    def step_traced(
+        self, state: EnvState, action: jax.Array, every: int
+    ) -> tuple[EnvState, jax.Array]:
+        """``step``, and the robot's ``qpos`` during it, for playback (``mjxwalk.render``).
+
+        Args:
+            state: As for ``step``.
+            action: As for ``step``.
+            every: Record ``qpos`` after every ``every``-th physics sub-step; a divisor of
+                ``substeps`` (a Python int: it fixes the trace's shape).
+
+        Returns:
+            ``(state, trace)``: the state ``step`` returns, and float (substeps // every, nq), the
+            ``qpos`` after sub-steps ``every``, ``2 * every``, ..., ``substeps``. The trace is of
+            the episode that was stepped, before any auto-reset: its last row is the pose the
+            step reached.
+
+        Raises:
+            ValueError: ``every`` does not divide ``substeps``.
+        """
+        every = operator.index(every)  # a static int: it sets the trace's shape
+        if not 1 <= every <= self.substeps or self.substeps % every:
+            raise ValueError(f"every must divide the {self.substeps} sub-steps, got {every!r}")
+        return self._step(state, action, every)
+
+    def _step(self, state: EnvState, action: jax.Array, every: int | None):
+        """``step`` and ``step_traced`` in one body, so the two cannot drift apart."""
         env, cfg = self.config.env, self.config.reward
         directions = actions.decode(action)
         data = state.data.replace(ctrl=self.command(state.data, directions))
-        data = self._physics(data)
+        data, trace = self._physics(data, every)
 
         steps = state.steps + 1
         time_s = steps.astype(jnp.float32) * self.period
@@ -344,4 +397,4 @@ class LowLevelEnv:
             "metrics",
         )
         merged = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, stepped)
-        return merged.replace(**{name: getattr(stepped, name) for name in keep_from_step})
+        return merged.replace(**{name: getattr(stepped, name) for name in keep_from_step}), trace

@@ -1,0 +1,337 @@
+"""The step generator: a quasi-static footstep -> joint position targets for all 30 servos.
+
+One footstep (``StepRequest``) runs through five phases, whose durations are ``GaitParams``
+fields:
+
+1. ``shift``: the centre of mass (CoM) moves from between the feet to over the stance foot's sole
+   centre, by moving the pelvis sideways (and forwards or backwards) with both feet planted.
+2. ``lift``: the swing foot rises straight up to ``step_height``, flat.
+3. ``swing``: it moves at that height to its new place and yaw.
+4. ``place``: it comes straight down.
+5. ``shift_back``: the CoM returns to between the feet, now at their new places.
+
+Everything is planned in the stance foot's frame (origin at its ankle point, the foot body's
+origin; axes the foot's), with the pelvis upright at the ``stand`` keyframe's height above the
+ankles and the stance foot assumed to stay put. At every instant the pelvis position is solved so
+that the whole-body CoM (legs from ``leg_ik.leg_com``, the rest held at the stand pose) sits on
+the planned CoM point, and both legs come from ``leg_ik.inverse``. The arms, neck and back hold
+their ``stand`` targets. The plan is open loop; ``balance_correction`` is the optional feedback.
+
+Paper mapping (Sec. 3.4.1): actions 0 and 1 step forward with the left and right foot from feet
+side by side; actions 2 and 3 bring the left and right foot from behind to beside the other
+(``paper_request``). The turning actions 4 and 5 are two footsteps with a yaw change
+(``turn_requests``).
+
+Everything here is pure ``jnp`` on one robot: ``targets_at`` can be jitted and vmapped over
+requests and times. ``trajectory`` needs the phase durations as Python numbers (they fix the
+number of samples).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxwalk.atlas import JOINT_NAMES
+from mjxwalk.env import leg_ik
+
+#: The ``stand`` keyframe's servo targets in the DRC order (assets/atlas/scene.xml); the test
+#: suite checks this copy against the compiled model.
+STAND_CTRL = np.array(
+    [0.0, 0.0, 0.0, 0.0]
+    + [0.0, 0.0, -0.163, 0.4, -0.237, 0.0] * 2
+    + [0.0, -1.3, 0.0, 0.3, 0.0, 0.0, 0.0]
+    + [0.0, 1.3, 0.0, -0.3, 0.0, 0.0, 0.0]
+)
+LEFT_LEG = slice(JOINT_NAMES.index("l_leg_hpz"), JOINT_NAMES.index("l_leg_akx") + 1)
+RIGHT_LEG = slice(JOINT_NAMES.index("r_leg_hpz"), JOINT_NAMES.index("r_leg_akx") + 1)
+
+#: Everything but the two legs (pelvis, back, torso, head, arms) at the stand pose: mass (kg) and
+#: CoM in the pelvis frame. Computed with MuJoCo from atlas.xml at the stand keyframe; checked by
+#: the tests.
+UPPER_MASS = 138.02824
+UPPER_COM = np.array([-0.00691477, 0.00130678, 0.42486329])
+
+#: Sole centre (the ``*_sole`` site, the middle of the footprint) relative to the ankle point.
+SOLE_CENTRE_X = 0.041
+
+_LEFT, _RIGHT = 1.0, -1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitParams:
+    """The gait's shape and timing. All lengths in m, angles in rad, durations in s.
+
+    Attributes:
+      step_length: forward step of ``paper_request``'s actions (actions 0-3).
+      step_height: swing foot clearance (the sole's lift above the floor).
+      stance_width: lateral distance between the two ankle points when the feet are side by side;
+        the ``stand`` keyframe's is 0.223.
+      turn_angle: yaw change of the turning actions (``turn_requests``).
+      shift: duration of the CoM shift onto the stance foot.
+      lift: duration of the swing foot's rise.
+      swing: duration of its move at height.
+      place: duration of its descent.
+      shift_back: duration of the CoM's return to between the feet.
+      com_inset: how far (m) the single-support CoM point sits from the stance sole centre towards
+        the swing foot; 0 puts it over the middle of the stance foot.
+      com_forward: how far (m) the CoM point sits in front of the sole centre, in single and double
+        support alike (relative to the stand keyframe's CoM in double support).
+    """
+
+    step_length: float = 0.2
+    step_height: float = 0.05
+    stance_width: float = 0.223
+    turn_angle: float = math.radians(10.0)
+    shift: float = 1.2
+    lift: float = 0.4
+    swing: float = 0.8
+    place: float = 0.4
+    shift_back: float = 1.2
+    com_inset: float = 0.0
+    com_forward: float = 0.0
+
+    @property
+    def duration(self) -> float:
+        """Length of one footstep (s)."""
+        return self.shift + self.lift + self.swing + self.place + self.shift_back
+
+
+class StepRequest(NamedTuple):
+    """One footstep, as arrays (a pytree, so a batch of requests vmaps).
+
+    Poses are ``(x, y, yaw)`` in the stance foot's frame, relative to the swing foot's home: the
+    spot ``stance_width`` to the side of the stance foot (left of it for a left swing), parallel
+    to it.
+
+    Attributes:
+      swing: () 0 for the left foot swinging (the right foot stands), 1 for the right.
+      start: (3,) where the swing foot is when the step begins.
+      step: (3,) its displacement ``(dx, dy, dyaw)``: forward, leftward, turn to the left.
+    """
+
+    swing: jax.Array
+    start: jax.Array
+    step: jax.Array
+
+
+def step_request(swing, dx=0.0, dy=0.0, dyaw=0.0, start=(0.0, 0.0, 0.0)) -> StepRequest:
+    """A ``StepRequest`` from numbers (see its attributes); ``swing`` 0 is left, 1 right."""
+    return StepRequest(
+        swing=jnp.asarray(swing, jnp.int32),
+        start=jnp.asarray(start, jnp.float32),
+        step=jnp.stack([jnp.asarray(v, jnp.float32) for v in (dx, dy, dyaw)]),
+    )
+
+
+def paper_request(params: GaitParams, action) -> StepRequest:
+    """The paper's stepping actions 0-3 (Sec. 3.4.1) as requests.
+
+    0 / 1: the left / right foot steps ``step_length`` forward from side by side. 2 / 3: the left /
+    right foot comes forward from ``step_length`` behind to beside the other (the step that
+    completes action 1 / 0). ``action`` may be traced.
+    """
+    action = jnp.asarray(action, jnp.int32)
+    closing = action >= 2
+    zero = jnp.zeros((), jnp.float32)
+    start_x = jnp.where(closing, -params.step_length, 0.0).astype(jnp.float32)
+    return StepRequest(
+        swing=action % 2,
+        start=jnp.stack([start_x, zero, zero]),
+        step=jnp.stack([jnp.float32(params.step_length), zero, zero]),
+    )
+
+
+def turn_requests(params: GaitParams, direction) -> StepRequest:
+    """The paper's turning actions 4 (``direction`` +1, left) and 5 (-1, right) as two footsteps.
+
+    The foot on the side of the turn swings first and turns in place by ``turn_angle``; the other
+    foot then comes to its home beside it, turned the same way.
+
+    Returns:
+      A ``StepRequest`` whose arrays have a leading axis of 2: the two footsteps in order.
+    """
+    sign = jnp.asarray(direction, jnp.float32)
+    angle = sign * params.turn_angle
+    w = params.stance_width
+    first = sign < 0  # turning right: the right foot (swing 1) leads
+    # The second foot, seen from the turned first foot, relative to its home there: the first
+    # foot turned by `angle` about its own ankle, so the other sits at R(-angle) (0, -+w).
+    away = jnp.where(first, 1.0, -1.0) * w  # the second foot's home y, in the first foot's frame
+    rel_x = -jnp.sin(-angle) * away
+    rel_y = jnp.cos(-angle) * away - away
+    start2 = jnp.stack([rel_x, rel_y, -angle])
+    zero3 = jnp.zeros(3, jnp.float32)
+    return StepRequest(
+        swing=jnp.stack([first.astype(jnp.int32), 1 - first.astype(jnp.int32)]),
+        start=jnp.stack([zero3, start2]),
+        step=jnp.stack([jnp.stack([0.0, 0.0, angle]), -start2]).astype(jnp.float32),
+    )
+
+
+def smoothstep(s: jax.Array) -> jax.Array:
+    """Minimum-jerk blend 0 -> 1 on [0, 1] (clipped outside): zero velocity and acceleration at
+    both ends, so a phase boundary never asks the servos for a jump in acceleration."""
+    s = jnp.clip(s, 0.0, 1.0)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+
+
+def _yaw_rot2(yaw: jax.Array) -> jax.Array:
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    return jnp.stack([jnp.stack([c, -s]), jnp.stack([s, c])])
+
+
+def _stand_geometry():
+    """The stand keyframe's pelvis relative to the mid-point of the ankles, and its CoM.
+
+    Returns ``(pelvis_offset (3,), com_offset (2,))``, both in the pelvis (= feet) frame.
+    Traced from constants, so jit folds it.
+    """
+    q = jnp.asarray(STAND_CTRL[LEFT_LEG], jnp.float32)
+    left, _ = leg_ik.forward(q, _LEFT)
+    right, _ = leg_ik.forward(jnp.asarray(STAND_CTRL[RIGHT_LEG], jnp.float32), _RIGHT)
+    pelvis = -(left + right) / 2.0
+    com = _body_com(jnp.zeros(3), q, jnp.asarray(STAND_CTRL[RIGHT_LEG], jnp.float32))
+    return pelvis, com[:2] + pelvis[:2]
+
+
+def _body_com(pelvis_pos: jax.Array, q_left: jax.Array, q_right: jax.Array) -> jax.Array:
+    """Whole-body CoM (3,) in the pelvis's parent frame, for an unrotated pelvis at
+    ``pelvis_pos``; the yaw is handled by the caller (the CoM turns with the pelvis)."""
+    m_l, c_l = leg_ik.leg_com(q_left, _LEFT)
+    m_r, c_r = leg_ik.leg_com(q_right, _RIGHT)
+    upper = jnp.asarray(UPPER_COM, c_l.dtype)
+    total = UPPER_MASS + m_l + m_r
+    return pelvis_pos + (UPPER_MASS * upper + m_l * c_l + m_r * c_r) / total
+
+
+class _Plan(NamedTuple):
+    """The instantaneous plan, in the stance foot's frame."""
+
+    swing_foot: jax.Array  # (4,) x, y, z, yaw of the swing foot's ankle point
+    com_xy: jax.Array  # (2,) where the CoM should be
+    pelvis_yaw: jax.Array  # ()
+
+
+def _poses(params: GaitParams, request: StepRequest):
+    """Start and end poses (x, y, yaw) of the swing foot, in the stance foot's frame."""
+    home_y = jnp.where(request.swing == 0, params.stance_width, -params.stance_width)
+    home = jnp.stack([jnp.zeros_like(home_y), home_y, jnp.zeros_like(home_y)])
+    begin = home + request.start
+    return begin, begin + request.step
+
+
+def _double_support_com(foot: jax.Array, com_offset: jax.Array, params: GaitParams):
+    """The CoM point with both feet down: the stand's CoM relative to the ankles' mid-point,
+    turned by the mean yaw of the feet. ``foot`` is the swing foot (x, y, yaw)."""
+    yaw = foot[2] / 2.0
+    mid = foot[:2] / 2.0
+    offset = com_offset + jnp.array([params.com_forward, 0.0])
+    return mid + _yaw_rot2(yaw) @ offset, yaw
+
+
+def _plan(params: GaitParams, request: StepRequest, t: jax.Array, com_offset: jax.Array) -> _Plan:
+    begin, end = _poses(params, request)
+    t1 = params.shift
+    t2 = t1 + params.lift
+    t3 = t2 + params.swing
+    t4 = t3 + params.place
+    s_shift = smoothstep(t / params.shift)
+    s_lift = smoothstep((t - t1) / params.lift)
+    s_swing = smoothstep((t - t2) / params.swing)
+    s_place = smoothstep((t - t3) / params.place)
+    s_back = smoothstep((t - t4) / params.shift_back)
+
+    # The foot's pose: lift, then move at height, then set down. The height is the sole's, and
+    # the foot stays flat, so the ankle rises by the same amount.
+    xy_yaw = begin + s_swing * (end - begin)
+    z = params.step_height * (s_lift - s_place)
+    swing_foot = jnp.concatenate([xy_yaw[:2], z[None], xy_yaw[2:]])
+
+    inward = jnp.where(request.swing == 0, params.com_inset, -params.com_inset)
+    single = jnp.stack([SOLE_CENTRE_X + params.com_forward, inward])
+    ds_begin, yaw_begin = _double_support_com(begin, com_offset, params)
+    ds_end, yaw_end = _double_support_com(end, com_offset, params)
+    com = jnp.where(
+        t < t4,
+        ds_begin + s_shift * (single - ds_begin),
+        single + s_back * (ds_end - single),
+    )
+    pelvis_yaw = yaw_begin + s_back * (yaw_end - yaw_begin)
+    return _Plan(swing_foot=swing_foot, com_xy=com, pelvis_yaw=pelvis_yaw)
+
+
+def _legs_for(pelvis_xyz, pelvis_yaw, stance_foot, swing_foot, swing_is_left):
+    """Both legs' joint angles for an upright pelvis, given both ankle poses (x, y, z, yaw)."""
+    r_inv = leg_ik.rot_z(-pelvis_yaw)
+
+    def leg(foot, side):
+        return leg_ik.inverse(r_inv @ (foot[:3] - pelvis_xyz), foot[3] - pelvis_yaw, side)
+
+    left_foot = jnp.where(swing_is_left, swing_foot, stance_foot)
+    right_foot = jnp.where(swing_is_left, stance_foot, swing_foot)
+    return leg(left_foot, _LEFT), leg(right_foot, _RIGHT)
+
+
+def _solve_pelvis(plan: _Plan, swing_is_left, pelvis_offset, com_offset, iterations: int = 4):
+    """Pelvis position whose whole-body CoM lands on ``plan.com_xy`` (fixed-point iterations).
+
+    Moving the pelvis by d moves the CoM by about 0.9 d (the feet stay, so the legs move less), so
+    each iteration steps the pelvis by the CoM error over that gain; four iterations leave well
+    under 0.1 mm.
+    """
+    stance_foot = jnp.zeros(4, plan.swing_foot.dtype)
+    height = pelvis_offset[2]
+    r = leg_ik.rot_z(plan.pelvis_yaw)
+    # Start from the pelvis over the CoM point, offset as in the stand pose.
+    guess = plan.com_xy - (r[:2, :2] @ (com_offset - pelvis_offset[:2]))
+    gain = 1.0 / 0.9
+
+    def body(_, xy):
+        pelvis = jnp.concatenate([xy, height[None]])
+        q_l, q_r = _legs_for(pelvis, plan.pelvis_yaw, stance_foot, plan.swing_foot, swing_is_left)
+        # The CoM in the pelvis's unrotated frame, turned by the pelvis's yaw.
+        com_local = _body_com(jnp.zeros(3), q_l, q_r)  # joint angles are pelvis-relative
+        com = xy + r[:2, :2] @ com_local[:2]
+        return xy + gain * (plan.com_xy - com)
+
+    xy = jax.lax.fori_loop(0, iterations, body, guess)
+    return jnp.concatenate([xy, height[None]])
+
+
+def targets_at(params: GaitParams, request: StepRequest, t) -> jax.Array:
+    """The 30 servo targets (DRC order, as ``data.ctrl``) at time ``t`` (s) into the footstep.
+
+    Before 0 the start pose holds, after ``params.duration`` the end pose. A request with zero
+    ``start`` starts exactly at ``STAND_CTRL``.
+    """
+    t = jnp.asarray(t, jnp.float32)
+    pelvis_offset, com_offset = _stand_geometry()
+    plan = _plan(params, request, t, com_offset)
+    swing_is_left = request.swing == 0
+    pelvis = _solve_pelvis(plan, swing_is_left, pelvis_offset, com_offset)
+    stance_foot = jnp.zeros(4, pelvis.dtype)
+    q_l, q_r = _legs_for(pelvis, plan.pelvis_yaw, stance_foot, plan.swing_foot, swing_is_left)
+    ctrl = jnp.asarray(STAND_CTRL, jnp.float32)
+    return ctrl.at[LEFT_LEG].set(q_l).at[RIGHT_LEG].set(q_r)
+
+
+def num_samples(params: GaitParams, dt: float) -> int:
+    """How many samples ``trajectory`` returns: one per ``dt`` from 0 to ``duration``, inclusive."""
+    return int(round(params.duration / dt)) + 1
+
+
+@functools.partial(jax.jit, static_argnames=("params", "dt"))
+def trajectory(params: GaitParams, request: StepRequest, dt: float) -> jax.Array:
+    """``targets_at`` sampled at ``t = 0, dt, 2 dt, ...`` up to ``duration``: (T, 30).
+
+    ``params`` and ``dt`` are static (they fix T); vmap over requests with them closed over.
+    """
+    times = jnp.arange(num_samples(params, dt), dtype=jnp.float32) * dt
+    return jax.vmap(targets_at, in_axes=(None, None, 0))(params, request, times)
