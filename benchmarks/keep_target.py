@@ -54,7 +54,7 @@ import numpy as np  # noqa: E402
 
 from mjxwalk import atlas as atlas_lib  # noqa: E402
 from mjxwalk import config as config_lib  # noqa: E402
-from mjxwalk.cli import run_main  # noqa: E402
+from mjxwalk.cli import add_override_flag, run_main  # noqa: E402
 from mjxwalk.env.low_level import LowLevelEnv  # noqa: E402
 from mjxwalk.jax_setup import enable_compilation_cache  # noqa: E402
 
@@ -198,14 +198,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument(
         "--config", type=Path, default=DEFAULT_CONFIG, help="YAML config (configs/low_level.yaml)"
     )
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override one config value for every variant (repeatable)",
-    )
+    add_override_flag(parser, "override one config value for every variant (repeatable)")
     parser.add_argument("--json", type=Path, help="also write the header and rows to this file")
     args = parser.parse_args(argv)
     args.variants = args.variants.split(",")

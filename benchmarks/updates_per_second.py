@@ -57,7 +57,7 @@ import numpy as np  # noqa: E402
 from mjxwalk import atlas as atlas_lib  # noqa: E402
 from mjxwalk import config as config_lib  # noqa: E402
 from mjxwalk import sim  # noqa: E402
-from mjxwalk.cli import run_main  # noqa: E402
+from mjxwalk.cli import add_override_flag, run_main  # noqa: E402
 from mjxwalk.env.low_level import LowLevelEnv  # noqa: E402
 from mjxwalk.jax_setup import enable_compilation_cache  # noqa: E402
 
@@ -314,13 +314,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument(
         "--config", type=Path, default=DEFAULT_CONFIG, help="YAML config (configs/low_level.yaml)"
     )
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override one config value, e.g. --set sim.contacts=feet (repeatable)",
+    add_override_flag(
+        parser, "override one config value, e.g. --set sim.contacts=feet (repeatable)"
     )
     parser.add_argument(
         "--no-cache", action="store_true", help="compile afresh (no persistent compilation cache)"

@@ -8,6 +8,18 @@ from collections.abc import Callable
 EXIT_USAGE = 2
 
 
+def add_override_flag(parser, help_text: str = "override one config value (repeatable)") -> None:
+    """The ``--set KEY=VALUE`` flag every mjxwalk command shares (``args.overrides``)."""
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=help_text,
+    )
+
+
 class UserError(Exception):
     """Something the user can fix (a path, a flag, a config value), described in one line."""
 

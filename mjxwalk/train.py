@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from mjxwalk import config as config_lib
-from mjxwalk.cli import UserError, run_main
+from mjxwalk.cli import UserError, add_override_flag, run_main
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 #: Keys that may differ between a run's saved config and the one given with --resume.
@@ -35,14 +35,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument(
         "--config", help="YAML config file, or a name in configs/ (e.g. low_level.yaml)"
     )
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override one config value, e.g. --set env.num_envs=64 (repeatable)",
-    )
+    add_override_flag(parser, "override one config value, e.g. --set env.num_envs=64 (repeatable)")
     parser.add_argument("--run-dir", help="run folder (default: runs/<phase>-s<seed>-<time>)")
     parser.add_argument(
         "--resume", action="store_true", help="continue the run in --run-dir from its checkpoint"
