@@ -16,6 +16,9 @@ For each batch size, in one process on the default JAX device:
   env, epsilon-greedy, env steps, replay writes and ``train.updates_per_iteration`` TD updates
   per iteration), ``--env-steps`` iterations per call. Reported as training env steps/s,
   updates/s, and training / bare: the cost of learning on top of physics.
+- **baseline**: the paper's architecture (Sec. 3.3.3.1): one env, a Python loop, one update per
+  transition, every call synchronous (``measure_baseline``), once per run. The last column,
+  training / paper loop, is the vectorised trainer's speed-up over it, from the same run.
 
 Each program is compiled once (timed apart; with the persistent cache on, a cached program shows
 its load time) and warmed up by stepping ``--settle-s`` of simulated time (a settled robot steps
@@ -27,6 +30,7 @@ load hits every stage alike); the median call gives the rates, timed after
     python benchmarks/updates_per_second.py                          # CPU: batch 256
     python benchmarks/updates_per_second.py --batch-sizes 4096,16384,32768 --json ups.json
     python benchmarks/updates_per_second.py --set sim.contacts=feet --env-steps 8
+    python benchmarks/updates_per_second.py --quick                  # a smoke run (tests)
 """
 
 from __future__ import annotations
@@ -290,6 +294,72 @@ def measure_training(
     return Stage(call=call, info={"compile_s": compile_s}, rates=rates, checks=checks)
 
 
+def measure_baseline(env: LowLevelEnv, cfg: config_lib.Config, steps: int, repeats: int) -> dict:
+    """The architecture the paper implies (Sec. 3.3.3.1): one env, a Python loop, one update per
+    transition in arrival order, no replay, every call synchronous.
+
+    Each step selects an action with the 45-evaluation builder and epsilon-greedy, steps the one
+    env, then takes one TD update on that single transition, waiting for each result before the
+    next call (the paper's ROS services were synchronous too). The same jitted pieces as the
+    trainer, so the ratio to the training stage is the gain from vectorising and scanning alone.
+    Returns env steps/s (= updates/s) as the median of ``repeats`` loops of ``steps`` steps.
+    """
+    from mjxwalk import trainer as trainer_lib
+
+    run_cfg = dataclasses.replace(
+        cfg,
+        env=dataclasses.replace(cfg.env, num_envs=1),
+        train=dataclasses.replace(cfg.train, mode="paper", iterations_per_chunk=1),
+    )
+    trainer = trainer_lib.make_train(run_cfg, env)
+    ts = jax.block_until_ready(jax.jit(trainer.init)(jax.random.PRNGKey(cfg.seed)))
+    t0 = time.perf_counter()
+
+    def act(params, obs, key, updates):
+        greedy_key, explore_key = jax.random.split(key)
+        action, _, _ = trainer.greedy(params, obs[None], greedy_key)
+        action, _ = trainer.explorer(explore_key, action[0], updates)
+        return action
+
+    act = jax.jit(act)
+    step = jax.jit(env.step)
+    update = jax.jit(trainer.update_step)
+    state = jax.tree.map(lambda x: x[0], ts.env)
+    params, opt_state = ts.params, ts.opt_state
+    key = jax.random.PRNGKey(cfg.seed + 1)
+
+    def loop(n):
+        nonlocal state, params, opt_state, key
+        for i in range(n):
+            key, act_key, update_key = jax.random.split(key, 3)
+            action = act(params, state.obs, act_key, jnp.int32(i))
+            after = step(state, action)
+            batch = jax.tree.map(
+                lambda x: x[None], trainer_lib.make_transition(state, action, after)
+            )
+            params, opt_state, _, _ = update(params, opt_state, params, batch, update_key)
+            jax.block_until_ready(params)
+            state = after
+
+    # Two warm-up steps: the first compiles the three pieces, the second their variants for the
+    # state as ``step`` returns it (its leaves' weak types differ from the reset batch's).
+    loop(2)
+    compile_s = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        loop(steps)
+        times.append(time.perf_counter() - t0)
+    median = statistics.median(times)
+    return {
+        "compile_s": compile_s,
+        "seconds_per_call": median,
+        "steps_per_call": steps,
+        "env_steps_per_s": steps / median,
+        "updates_per_s": steps / median,
+    }
+
+
 # --- driver -----------------------------------------------------------------------------------
 
 
@@ -320,14 +390,30 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument(
         "--no-cache", action="store_true", help="compile afresh (no persistent compilation cache)"
     )
+    parser.add_argument(
+        "--baseline-steps",
+        type=int,
+        default=8,
+        help="env steps per timed loop of the paper-style baseline (one env; 0 skips it)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="a smoke run: batch 4, 2 env steps per call, 1 repeat, 1 s settling, 2 baseline steps",
+    )
     parser.add_argument("--json", type=Path, help="also write the header and rows to this file")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.batch_sizes, args.env_steps, args.repeats = "4", 2, 1
+        args.settle_s, args.baseline_steps = 1.0, 2
     try:
         args.batch_sizes = [int(b) for b in args.batch_sizes.split(",")]
     except ValueError:
         parser.error(f"--batch-sizes must be comma-separated integers, got {args.batch_sizes!r}")
     if any(b < 1 for b in args.batch_sizes) or args.env_steps < 1 or args.repeats < 1:
         parser.error("batch sizes, --env-steps and --repeats must be positive")
+    if args.baseline_steps < 0:
+        parser.error("--baseline-steps must be >= 0")
     if not 0 <= args.settle_s <= 600:
         parser.error(f"--settle-s must be in [0, 600], got {args.settle_s}")
     return args
@@ -346,6 +432,7 @@ COLUMNS = (
     ("training env steps/s", "training", "env_steps_per_s", "{:,.1f}"),
     ("updates/s", "training", "updates_per_s", "{:,.1f}"),
     ("training / bare", "training", "vs_bare", "{:.2f}"),
+    ("training / paper loop", "training", "vs_baseline", "{:,.0f}"),
 )
 
 
@@ -436,11 +523,31 @@ def main(argv=None) -> int:
         "env": lambda b: prepare_env(env, cfg, b, args.env_steps, args.settle_s),
         "training": lambda b: measure_training(env, cfg, b, args.env_steps, args.settle_s),
     }
+    baseline = None
+    if args.baseline_steps:
+        print("baseline: one env, a Python loop, one update per transition ...", flush=True)
+        try:
+            baseline = measure_baseline(env, cfg, args.baseline_steps, args.repeats)
+        except Exception as err:
+            baseline = _error(err)
     for batch in args.batch_sizes:
-        rows.append(measure_batch(batch, preparers, args.repeats))
+        row = measure_batch(batch, preparers, args.repeats)
+        rate = (baseline or {}).get("env_steps_per_s")
+        if rate and row.get("training") and "env_steps_per_s" in row["training"]:
+            row["training"]["vs_baseline"] = row["training"]["env_steps_per_s"] / rate
+        rows.append(row)
     print_table(rows)
+    if baseline is not None:
+        if "error" in baseline:
+            print(f"baseline: {baseline['error']}")
+        else:
+            print(
+                f"baseline (paper loop, 1 env, 1 update per transition): "
+                f"{baseline['env_steps_per_s']:,.2f} env steps/s = updates/s"
+            )
     if args.json:
-        args.json.write_text(json.dumps({"header": header, "rows": rows}, indent=2))
+        payload = {"header": header, "baseline": baseline, "rows": rows}
+        args.json.write_text(json.dumps(payload, indent=2))
         print(f"wrote {args.json}")
     return 0
 

@@ -1,0 +1,50 @@
+"""``benchmarks/updates_per_second.py --quick`` runs on CPU and reports every column, finite."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from .conftest import TINY_CONFIG, run_python
+
+COLUMNS = (
+    "bare physics steps/s",
+    "env steps/s",
+    "env / bare",
+    "training env steps/s",
+    "updates/s",
+    "training / bare",
+    "training / paper loop",
+)
+
+
+def test_quick_benchmark_prints_the_table_and_writes_json(tmp_path):
+    out = tmp_path / "ups.json"
+    result = run_python(
+        "benchmarks/updates_per_second.py",
+        "--quick",
+        "--config",
+        str(TINY_CONFIG),
+        "--json",
+        str(out),
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    header = next(line for line in result.stdout.splitlines() if line.startswith("| batch"))
+    for column in COLUMNS:
+        assert f"| {column} |" in header, column
+    assert "baseline (paper loop, 1 env, 1 update per transition)" in result.stdout
+    data = json.loads(out.read_text())
+    (row,) = data["rows"]
+    assert row["batch"] == 4
+    figures = {
+        "bare": ("physics_steps_per_s", "env_steps_per_s"),
+        "env": ("env_steps_per_s", "vs_bare"),
+        "training": ("env_steps_per_s", "updates_per_s", "vs_bare", "vs_baseline"),
+    }
+    for group, keys in figures.items():
+        for key in keys:
+            value = row[group][key]
+            assert math.isfinite(value) and value > 0, (group, key, value)
+    assert row["training"]["updates_per_call"] > 0
+    assert math.isfinite(data["baseline"]["env_steps_per_s"])
+    assert data["header"]["device"].startswith("cpu")
