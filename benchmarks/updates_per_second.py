@@ -7,11 +7,11 @@ For each batch size, in one process on the default JAX device:
   servos holding the keyframe.
   Reported as physics steps/s and as the "bare env steps/s" they would allow (physics steps/s /
   sub-steps): the ceiling for the env.
-- **env**: ``jax.vmap(env.step)`` of ``LowLevelEnv`` from ``jax.vmap(env.reset)`` states, every
-  joint told to keep (action code 0), ``--env-steps`` steps per timed call inside one ``jit``
-  (a ``lax.scan`` over steps). Reported as env steps/s, its physics-steps equivalent, and
-  env / bare: the share of the time left to physics once the observation, the reward and the
-  auto-reset (computed every step, taken or not) are added.
+- **env**: ``jax.jit(jax.vmap(env.step))`` of ``LowLevelEnv`` from ``jax.vmap(env.reset)``
+  states, every joint told to keep (action code 0), ``--env-steps`` steps per timed call
+  (dispatched back to back, one host sync per call). Reported as env steps/s, its
+  physics-steps equivalent, and env / bare: the share of the time left to physics once the
+  observation, the reward and the auto-reset (computed every step, taken or not) are added.
 - **training**: ``Trainer.chunk`` for the same batch (greedy selection with 45 Q-evaluations per
   env, epsilon-greedy, env steps, replay writes and ``train.updates_per_iteration`` TD updates
   per iteration), ``--env-steps`` iterations per call. Reported as training env steps/s,
@@ -190,29 +190,23 @@ def prepare_bare(env: LowLevelEnv, cfg: config_lib.Config, batch: int, settle_s:
 def prepare_env(
     env: LowLevelEnv, cfg: config_lib.Config, batch: int, env_steps: int, settle_s: float
 ) -> Stage:
-    """The low-level env: ``env_steps`` batched all-keep steps per call, scanned in one jit."""
+    """The low-level env: ``env_steps`` batched all-keep steps per call."""
     state, reset_compile_s = reset_batch(env, cfg, batch)
 
     keep = jnp.zeros(batch, jnp.uint32)
-    step = jax.vmap(env.step)
-
-    def steps(s):
-        # One call = env_steps steps: a Python loop of single-step calls would time dispatch and
-        # host syncs too, which a trainer's scanned collection loop does not pay.
-        def body(s, _):
-            return step(s, keep), None
-
-        s, _ = jax.lax.scan(body, s, None, length=env_steps)
-        return s
-
+    # ``jax.jit(jax.vmap(env.step))``, the program the tests and the trainer's collection use, so
+    # the persistent cache serves it. One call = ``env_steps`` dispatches with no host sync in
+    # between (JAX dispatches asynchronously), so the host overhead is one sync per call.
     t0 = time.perf_counter()
-    run = jax.jit(steps).lower(state).compile()
+    step = jax.jit(jax.vmap(env.step)).lower(state, keep).compile()
     compile_s = time.perf_counter() - t0
     box = {"state": state}
 
     def call():
-        box["state"] = run(box["state"])
-        jax.block_until_ready(box["state"])
+        s = box["state"]
+        for _ in range(env_steps):
+            s = step(s, keep)
+        box["state"] = jax.block_until_ready(s)
 
     for _ in range(settle_calls(env, settle_s, env_steps)):  # warm-up
         call()
