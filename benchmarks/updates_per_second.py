@@ -530,6 +530,10 @@ def main(argv=None) -> int:
         if rate and row.get("training") and "env_steps_per_s" in row["training"]:
             row["training"]["vs_baseline"] = row["training"]["env_steps_per_s"] / rate
         rows.append(row)
+        # each row as soon as it is measured, so a run cut short still reports what it finished
+        print(f"batch {batch}: {json.dumps(row)}", flush=True)
+        if args.json:
+            args.json.write_text(json.dumps({"header": header, "baseline": baseline, "rows": rows}))
     print_table(rows)
     if baseline is not None:
         if "error" in baseline:
