@@ -391,6 +391,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="env steps per timed loop of the paper-style baseline (one env; 0 skips it)",
     )
     parser.add_argument(
+        "--stages",
+        default="bare,env,training",
+        help="comma-separated stages to run (bare, env, training); on a GPU each compiles for"
+        " minutes, so a time-limited call may take them one at a time",
+    )
+    parser.add_argument(
         "--quick",
         action="store_true",
         help="a smoke run: batch 4, 2 env steps per call, 1 repeat, 1 s settling, 2 baseline steps",
@@ -408,6 +414,10 @@ def parse_args(argv=None) -> argparse.Namespace:
         parser.error("batch sizes, --env-steps and --repeats must be positive")
     if args.baseline_steps < 0:
         parser.error("--baseline-steps must be >= 0")
+    args.stages = [name.strip() for name in args.stages.split(",") if name.strip()]
+    unknown = sorted(set(args.stages) - {"bare", "env", "training"})
+    if unknown or not args.stages:
+        parser.error(f"--stages takes bare, env and training, got {unknown or 'none'}")
     if not 0 <= args.settle_s <= 600:
         parser.error(f"--settle-s must be in [0, 600], got {args.settle_s}")
     return args
@@ -517,6 +527,7 @@ def main(argv=None) -> int:
         "env": lambda b: prepare_env(env, cfg, b, args.env_steps, args.settle_s),
         "training": lambda b: measure_training(env, cfg, b, args.env_steps, args.settle_s),
     }
+    preparers = {name: fn for name, fn in preparers.items() if name in args.stages}
     baseline = None
     if args.baseline_steps:
         print("baseline: one env, a Python loop, one update per transition ...", flush=True)
