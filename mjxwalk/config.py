@@ -138,28 +138,23 @@ class RewardConfig:
     torque_margin: float = 0.2
     scale: float = 0.25  # the scaled reward spans [-scale, +scale]
 
+    #: The fields holding each term's best value (the time term's is its start value).
+    TERM_MAXIMA = (
+        "time_start",
+        "distance",
+        "angle",
+        "gradual",
+        "stability",
+        "joint_angle",
+        "joint_torque",
+    )
+
     @property
     def max_total(self) -> float:
-        return (
-            self.time_start
-            + self.distance
-            + self.angle
-            + self.gradual
-            + self.stability
-            + self.joint_angle
-            + self.joint_torque
-        )
+        return sum(getattr(self, name) for name in self.TERM_MAXIMA)
 
     def validate(self, where: str) -> None:
-        for name in (
-            "time_start",
-            "distance",
-            "angle",
-            "gradual",
-            "stability",
-            "joint_angle",
-            "joint_torque",
-        ):
+        for name in self.TERM_MAXIMA:
             _check_range(where, name, getattr(self, name), 0.0, 1e4)
         _check_range(where, "time_rate", self.time_rate, 0.0, 1e3)
         _check_range(where, "angle_margin", self.angle_margin, 1e-3, 0.5)
