@@ -83,19 +83,28 @@ class GaitParams:
         the swing foot; 0 puts it over the middle of the stance foot.
       com_forward: how far (m) the CoM point sits in front of the sole centre, in single and double
         support alike (relative to the stand keyframe's CoM in double support).
+      crouch: how far (m) the pelvis sits below its ``stand`` height while walking. The stand
+        pose's knees (0.4 rad) leave only about 1 cm of leg shortening, too little to shift the
+        pelvis over one foot or to stand with the feet apart, so the gait lowers the pelvis.
+        ``StepRequest.crouch`` says how much of it applies at the step's start and end.
+      unload_lift: how far (m) the swing foot's target rises while the weight shifts off it. The
+        floor is soft: the loaded stance foot sinks a few mm deeper than a foot at the stand's load,
+        and a swing foot held at the stand's depth would push the robot over the stance foot.
     """
 
     step_length: float = 0.2
-    step_height: float = 0.05
+    step_height: float = 0.03
     stance_width: float = 0.223
     turn_angle: float = math.radians(10.0)
     shift: float = 1.2
-    lift: float = 0.4
-    swing: float = 0.8
-    place: float = 0.4
+    lift: float = 0.2
+    swing: float = 0.4
+    place: float = 0.2
     shift_back: float = 1.2
-    com_inset: float = 0.0
+    com_inset: float = 0.02
     com_forward: float = 0.0
+    crouch: float = 0.08
+    unload_lift: float = 0.004
 
     @property
     def duration(self) -> float:
@@ -114,41 +123,84 @@ class StepRequest(NamedTuple):
       swing: () 0 for the left foot swinging (the right foot stands), 1 for the right.
       start: (3,) where the swing foot is when the step begins.
       step: (3,) its displacement ``(dx, dy, dyaw)``: forward, leftward, turn to the left.
+      crouch: (2,) the fraction of ``GaitParams.crouch`` the pelvis is lowered by at the start and
+        at the end of the step; on one foot it is always fully lowered. ``(0, 1)`` starts from
+        the ``stand`` pose and ends crouched, ready for the next step; ``(1, 1)`` chains steps.
+        Ending at 0 (standing back up to the stand height) is possible, but the nearly straight
+        stand knees make the robot stiff against foot-placement errors; the MJX tests walk
+        crouched.
     """
 
     swing: jax.Array
     start: jax.Array
     step: jax.Array
+    crouch: jax.Array
 
 
-def step_request(swing, dx=0.0, dy=0.0, dyaw=0.0, start=(0.0, 0.0, 0.0)) -> StepRequest:
+def step_request(
+    swing, dx=0.0, dy=0.0, dyaw=0.0, start=(0.0, 0.0, 0.0), crouch=(0.0, 1.0)
+) -> StepRequest:
     """A ``StepRequest`` from numbers (see its attributes); ``swing`` 0 is left, 1 right."""
     return StepRequest(
         swing=jnp.asarray(swing, jnp.int32),
         start=jnp.asarray(start, jnp.float32),
         step=jnp.stack([jnp.asarray(v, jnp.float32) for v in (dx, dy, dyaw)]),
+        crouch=jnp.asarray(crouch, jnp.float32),
     )
 
 
-def paper_request(params: GaitParams, action) -> StepRequest:
+def measured_start(
+    params: GaitParams, swing, stance_pos, stance_rot, swing_pos, swing_rot
+) -> jax.Array:
+    """Where the swing foot really is, as a ``StepRequest.start`` (3,), from the two feet's world
+    poses (``data.xpos`` / ``data.xmat`` of the foot bodies)."""
+    yaw_stance = jnp.arctan2(stance_rot[1, 0], stance_rot[0, 0])
+    yaw_swing = jnp.arctan2(swing_rot[1, 0], swing_rot[0, 0])
+    xy = _yaw_rot2(-yaw_stance) @ (swing_pos[:2] - stance_pos[:2])
+    home_y = jnp.where(jnp.asarray(swing) == 0, params.stance_width, -params.stance_width)
+    dyaw = jnp.arctan2(jnp.sin(yaw_swing - yaw_stance), jnp.cos(yaw_swing - yaw_stance))
+    return jnp.stack([xy[0], xy[1] - home_y, dyaw])
+
+
+def replan(request: StepRequest, start: jax.Array, keep_end) -> StepRequest:
+    """The request re-based on a measured ``start`` (e.g. ``measured_start``).
+
+    With ``keep_end`` the swing foot still ends where the request put it (relative to the stance
+    foot; right for the steps that bring the feet together), otherwise it moves by the requested
+    ``step`` from where it really is.
+    """
+    end = request.start + request.step
+    step = jnp.where(jnp.asarray(keep_end), end - start, request.step)
+    return request._replace(start=jnp.asarray(start, jnp.float32), step=step.astype(jnp.float32))
+
+
+def paper_request(params: GaitParams, action, from_stand=None) -> StepRequest:
     """The paper's stepping actions 0-3 (Sec. 3.4.1) as requests.
 
     0 / 1: the left / right foot steps ``step_length`` forward from side by side. 2 / 3: the left /
     right foot comes forward from ``step_length`` behind to beside the other (the step that
     completes action 1 / 0). ``action`` may be traced.
+
+    Args:
+      params: the gait.
+      action: 0-3.
+      from_stand: whether the robot starts from the ``stand`` pose (crouch 0) rather than
+        crouched from an earlier step; default: for actions 0 and 1 only.
     """
     action = jnp.asarray(action, jnp.int32)
     closing = action >= 2
+    from_stand = ~closing if from_stand is None else jnp.asarray(from_stand)
     zero = jnp.zeros((), jnp.float32)
     start_x = jnp.where(closing, -params.step_length, 0.0).astype(jnp.float32)
     return StepRequest(
         swing=action % 2,
         start=jnp.stack([start_x, zero, zero]),
         step=jnp.stack([jnp.float32(params.step_length), zero, zero]),
+        crouch=jnp.stack([jnp.where(from_stand, 0.0, 1.0), 1.0]).astype(jnp.float32),
     )
 
 
-def turn_requests(params: GaitParams, direction) -> StepRequest:
+def turn_requests(params: GaitParams, direction, from_stand=True) -> StepRequest:
     """The paper's turning actions 4 (``direction`` +1, left) and 5 (-1, right) as two footsteps.
 
     The foot on the side of the turn swings first and turns in place by ``turn_angle``; the other
@@ -172,6 +224,9 @@ def turn_requests(params: GaitParams, direction) -> StepRequest:
         swing=jnp.stack([first.astype(jnp.int32), 1 - first.astype(jnp.int32)]),
         start=jnp.stack([zero3, start2]),
         step=jnp.stack([jnp.stack([0.0, 0.0, angle]), -start2]).astype(jnp.float32),
+        crouch=jnp.array([[1.0, 1.0], [1.0, 1.0]], jnp.float32)
+        .at[0, 0]
+        .set(jnp.where(from_stand, 0.0, 1.0)),
     )
 
 
@@ -217,6 +272,7 @@ class _Plan(NamedTuple):
     swing_foot: jax.Array  # (4,) x, y, z, yaw of the swing foot's ankle point
     com_xy: jax.Array  # (2,) where the CoM should be
     pelvis_yaw: jax.Array  # ()
+    pelvis_z: jax.Array  # () the pelvis's height above the stance ankle
 
 
 def _poses(params: GaitParams, request: StepRequest):
@@ -236,7 +292,7 @@ def _double_support_com(foot: jax.Array, com_offset: jax.Array, params: GaitPara
     return mid + _yaw_rot2(yaw) @ offset, yaw
 
 
-def _plan(params: GaitParams, request: StepRequest, t: jax.Array, com_offset: jax.Array) -> _Plan:
+def _plan(params: GaitParams, request: StepRequest, t: jax.Array, com_offset, stand_z) -> _Plan:
     begin, end = _poses(params, request)
     t1 = params.shift
     t2 = t1 + params.lift
@@ -247,11 +303,15 @@ def _plan(params: GaitParams, request: StepRequest, t: jax.Array, com_offset: ja
     s_swing = smoothstep((t - t2) / params.swing)
     s_place = smoothstep((t - t3) / params.place)
     s_back = smoothstep((t - t4) / params.shift_back)
+    first_half = t < t4
 
     # The foot's pose: lift, then move at height, then set down. The height is the sole's, and
     # the foot stays flat, so the ankle rises by the same amount.
     xy_yaw = begin + s_swing * (end - begin)
-    z = params.step_height * (s_lift - s_place)
+    # The unloading rise comes with the weight shift and goes with the shift back, so the foot
+    # is at the stand's depth whenever it carries half the weight.
+    unload = jnp.where(first_half, s_shift, 1.0 - s_back) * params.unload_lift
+    z = params.step_height * (s_lift - s_place) + unload
     swing_foot = jnp.concatenate([xy_yaw[:2], z[None], xy_yaw[2:]])
 
     inward = jnp.where(request.swing == 0, params.com_inset, -params.com_inset)
@@ -259,12 +319,25 @@ def _plan(params: GaitParams, request: StepRequest, t: jax.Array, com_offset: ja
     ds_begin, yaw_begin = _double_support_com(begin, com_offset, params)
     ds_end, yaw_end = _double_support_com(end, com_offset, params)
     com = jnp.where(
-        t < t4,
-        ds_begin + s_shift * (single - ds_begin),
-        single + s_back * (ds_end - single),
+        first_half, ds_begin + s_shift * (single - ds_begin), single + s_back * (ds_end - single)
     )
     pelvis_yaw = yaw_begin + s_back * (yaw_end - yaw_begin)
-    return _Plan(swing_foot=swing_foot, com_xy=com, pelvis_yaw=pelvis_yaw)
+
+    # Fully crouched on one foot; at the ends as the request says.
+    c_begin, c_end = request.crouch[0], request.crouch[1]
+    crouch = jnp.where(
+        first_half, c_begin + s_shift * (1.0 - c_begin), 1.0 + s_back * (c_end - 1.0)
+    )
+    pelvis_z = stand_z - params.crouch * crouch
+    return _Plan(swing_foot=swing_foot, com_xy=com, pelvis_yaw=pelvis_yaw, pelvis_z=pelvis_z)
+
+
+def _weight_on_stance(params: GaitParams, t: jax.Array) -> jax.Array:
+    """How far the weight shift has gone: 0 at the start and end, 1 from lift to place."""
+    t4 = params.shift + params.lift + params.swing + params.place
+    s_shift = smoothstep(t / params.shift)
+    s_back = smoothstep((t - t4) / params.shift_back)
+    return jnp.where(t < t4, s_shift, 1.0 - s_back)
 
 
 def _legs_for(pelvis_xyz, pelvis_yaw, stance_foot, swing_foot, swing_is_left):
@@ -287,7 +360,7 @@ def _solve_pelvis(plan: _Plan, swing_is_left, pelvis_offset, com_offset, iterati
     under 0.1 mm.
     """
     stance_foot = jnp.zeros(4, plan.swing_foot.dtype)
-    height = pelvis_offset[2]
+    height = plan.pelvis_z
     r = leg_ik.rot_z(plan.pelvis_yaw)
     # Start from the pelvis over the CoM point, offset as in the stand pose.
     guess = plan.com_xy - (r[:2, :2] @ (com_offset - pelvis_offset[:2]))
@@ -305,21 +378,178 @@ def _solve_pelvis(plan: _Plan, swing_is_left, pelvis_offset, com_offset, iterati
     return jnp.concatenate([xy, height[None]])
 
 
-def targets_at(params: GaitParams, request: StepRequest, t) -> jax.Array:
+def targets_at(params: GaitParams, request: StepRequest, t, com_shift=None) -> jax.Array:
     """The 30 servo targets (DRC order, as ``data.ctrl``) at time ``t`` (s) into the footstep.
 
     Before 0 the start pose holds, after ``params.duration`` the end pose. A request with zero
     ``start`` starts exactly at ``STAND_CTRL``.
+
+    Args:
+      params: the gait.
+      request: the footstep.
+      t: time (s) since the footstep began.
+      com_shift: optional (2,) offset (m) added to the planned CoM point, in the stance foot's
+        frame: the balance feedback's output (``balance_shift``). None or zero: the open-loop plan.
     """
     t = jnp.asarray(t, jnp.float32)
     pelvis_offset, com_offset = _stand_geometry()
-    plan = _plan(params, request, t, com_offset)
+    plan = _plan(params, request, t, com_offset, pelvis_offset[2])
+    if com_shift is not None:
+        plan = plan._replace(com_xy=plan.com_xy + com_shift)
     swing_is_left = request.swing == 0
     pelvis = _solve_pelvis(plan, swing_is_left, pelvis_offset, com_offset)
     stance_foot = jnp.zeros(4, pelvis.dtype)
     q_l, q_r = _legs_for(pelvis, plan.pelvis_yaw, stance_foot, plan.swing_foot, swing_is_left)
     ctrl = jnp.asarray(STAND_CTRL, jnp.float32)
     return ctrl.at[LEFT_LEG].set(q_l).at[RIGHT_LEG].set(q_r)
+
+
+def planned_com(params: GaitParams, request: StepRequest, t) -> jax.Array:
+    """The planned CoM point (2,) at time ``t``, in the stance foot's frame (x forward, y left,
+    origin at the stance ankle)."""
+    pelvis_offset, com_offset = _stand_geometry()
+    return _plan(params, request, jnp.asarray(t, jnp.float32), com_offset, pelvis_offset[2]).com_xy
+
+
+@dataclasses.dataclass(frozen=True)
+class BalanceGains:
+    """Gains of ``balance_shift``, the CoM feedback.
+
+    Attributes:
+      kp: CoM position gain (m of shift per m of error).
+      kd: CoM velocity gain (s).
+      max_shift: clip (m) on each component of the shift.
+    """
+
+    kp: float = 2.0
+    kd: float = 0.3
+    max_shift: float = 0.08
+
+
+def com_state(body_mass: jax.Array, data) -> tuple[jax.Array, jax.Array]:
+    """Whole-body CoM position and velocity (each (3,), world frame) of one MJX state.
+
+    The position is MuJoCo's ``subtree_com`` of the world body. The velocity is the mass-weighted
+    mean of the bodies' CoM velocities, from ``cvel`` (MuJoCo's spatial velocities, whose linear
+    part is taken at the CoM of each body's kinematic tree, ``subtree_com`` of the pelvis here).
+
+    Args:
+      body_mass: (nbody,) ``mjx_model.body_mass``.
+      data: an unbatched ``mjx.Data`` after ``mjx.step`` or ``mjx.forward``.
+    """
+    root = data.subtree_com[1]
+    ang, lin = data.cvel[:, :3], data.cvel[:, 3:]
+    vel = lin + jnp.cross(ang, data.xipos - root)
+    total = jnp.sum(body_mass)
+    return data.subtree_com[0], body_mass @ vel / total
+
+
+def balance_shift(
+    gains: BalanceGains,
+    params: GaitParams,
+    request: StepRequest,
+    t,
+    com_pos: jax.Array,
+    com_vel: jax.Array,
+    stance_pos: jax.Array,
+    stance_rot: jax.Array,
+) -> jax.Array:
+    """The CoM feedback: a shift of the planned CoM point against the measured CoM error.
+
+    The error is the measured CoM minus the planned one, both in the stance foot's frame (yawed
+    with the foot, origin at its ankle). The shift is ``-(kp * error + kd * velocity)``, clipped;
+    pass it to ``targets_at`` as ``com_shift``.
+
+    Why it is needed: the floor is soft (MuJoCo's default contact softness, a few mm under one
+    foot), and a foot's rolling stiffness on it is below the robot's gravity toppling stiffness
+    (m g h), so standing on one foot is statically unstable without feedback; it diverges within
+    about a second.
+
+    Args:
+      gains: feedback gains.
+      params: the gait.
+      request: the footstep being executed.
+      t: time into it (s).
+      com_pos: (3,) measured whole-body CoM (world), e.g. from ``com_state``.
+      com_vel: (3,) its velocity.
+      stance_pos: (3,) the stance foot body's world position (``data.xpos``).
+      stance_rot: (3, 3) its world rotation (``data.xmat``).
+
+    Returns:
+      (2,) ``com_shift`` in the stance foot's frame.
+    """
+    yaw = jnp.arctan2(stance_rot[1, 0], stance_rot[0, 0])
+    r = _yaw_rot2(-yaw)
+    error = r @ (com_pos[:2] - stance_pos[:2]) - planned_com(params, request, t)
+    velocity = r @ com_vel[:2]
+    # Full feedback on one foot, none with the weight between the feet (stable on its own there,
+    # and the feedback would only stir the MJX contacts), blended with the weight shift.
+    weight = _weight_on_stance(params, jnp.asarray(t, jnp.float32))
+    shift = -weight * (gains.kp * error + gains.kd * velocity)
+    return jnp.clip(shift, -gains.max_shift, gains.max_shift)
+
+
+class Measurement(NamedTuple):
+    """What the closed-loop step generator reads from the simulator (world frame)."""
+
+    com_pos: jax.Array  # (3,) whole-body CoM
+    com_vel: jax.Array  # (3,)
+    foot_pos: jax.Array  # (2, 3) left, right foot body positions (data.xpos)
+    foot_rot: jax.Array  # (2, 3, 3) their rotations (data.xmat)
+
+
+def measure(body_mass: jax.Array, foot_bodies, data) -> Measurement:
+    """A ``Measurement`` of one unbatched ``mjx.Data`` (``foot_bodies``: left, right body ids)."""
+    com, vel = com_state(body_mass, data)
+    feet = jnp.asarray(foot_bodies)
+    return Measurement(com, vel, data.xpos[feet], data.xmat[feet])
+
+
+def track_feet(
+    params: GaitParams, base: StepRequest, held: StepRequest, t, dt: float, m: Measurement
+) -> StepRequest:
+    """Re-bases a footstep on the measured feet, twice: as it starts, and at touchdown.
+
+    At the first control step (``t < dt``) the swing foot's start becomes where it really is;
+    a step that ends at the swing foot's home (beside the stance foot) keeps that end, any other
+    keeps its displacement (``replan``). At touchdown (the first control step at or after the end
+    of ``place``) the end becomes where the foot landed, so the shift back does not fight a
+    landing error. In between, the request is held. Re-basing continuously instead lets a foot
+    that slides drag the plan with it (tried: the swing foot then slid 8 cm during the shift).
+
+    Args:
+      params: the gait.
+      base: the footstep as requested.
+      held: the request returned at the previous control step (anything at the first).
+      t: time into the footstep (s).
+      dt: the control period (s).
+      m: the measurement.
+
+    Returns:
+      The request to use now; feed it back as ``held``.
+    """
+    t = jnp.asarray(t, jnp.float32)
+    swing = base.swing
+    stance_i = 1 - swing
+    start = measured_start(
+        params,
+        swing,
+        m.foot_pos[stance_i],
+        m.foot_rot[stance_i],
+        m.foot_pos[swing],
+        m.foot_rot[swing],
+    )
+    keep_end = jnp.all(jnp.abs(base.start + base.step) < 1e-6)
+    began = replan(base, start, keep_end)
+    landed = held._replace(step=(start - held.start).astype(jnp.float32))
+    t_down = params.shift + params.lift + params.swing + params.place
+    first = t < dt
+    touchdown = (t >= t_down) & (t - dt < t_down)
+
+    def pick(a, b, c):
+        return jnp.where(first, a, jnp.where(touchdown, c, b))
+
+    return jax.tree.map(pick, began, held, landed)
 
 
 def num_samples(params: GaitParams, dt: float) -> int:
