@@ -21,16 +21,9 @@ import jax.numpy as jnp
 from mjxwalk.config import RewardConfig
 from mjxwalk.env import geometry
 
-#: The term names, in logging order (``reward/<name>``).
-TERMS = (
-    "time",
-    "distance",
-    "angle",
-    "gradual",
-    "stability",
-    "joint_angle",
-    "joint_torque",
-)
+#: The term names, in logging order (``reward/<name>``): those of the config's term maxima, with
+#: the time term's ``time_start`` named ``time``.
+TERMS = tuple(name.removesuffix("_start") for name in RewardConfig.TERM_MAXIMA)
 
 
 def time_reward(time_s: jax.Array, cfg: RewardConfig) -> jax.Array:
