@@ -64,6 +64,7 @@ SOLE_CENTRE_X = 0.041
 _LEFT, _RIGHT = 1.0, -1.0
 
 
+@jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class GaitParams:
     """The gait's shape and timing. All lengths in m, angles in rad, durations in s.
@@ -378,7 +379,9 @@ def _solve_pelvis(plan: _Plan, swing_is_left, pelvis_offset, com_offset, iterati
     return jnp.concatenate([xy, height[None]])
 
 
-def targets_at(params: GaitParams, request: StepRequest, t, com_shift=None) -> jax.Array:
+def targets_at(
+    params: GaitParams, request: StepRequest, t, com_shift=None, ankle_offset=None
+) -> jax.Array:
     """The 30 servo targets (DRC order, as ``data.ctrl``) at time ``t`` (s) into the footstep.
 
     Before 0 the start pose holds, after ``params.duration`` the end pose. A request with zero
@@ -390,6 +393,8 @@ def targets_at(params: GaitParams, request: StepRequest, t, com_shift=None) -> j
       t: time (s) since the footstep began.
       com_shift: optional (2,) offset (m) added to the planned CoM point, in the stance foot's
         frame: the balance feedback's output (``balance_shift``). None or zero: the open-loop plan.
+      ankle_offset: optional (2, 2) additions (rad) to the (aky, akx) targets of the left and
+        right ankle (``level_feet``).
     """
     t = jnp.asarray(t, jnp.float32)
     pelvis_offset, com_offset = _stand_geometry()
@@ -400,6 +405,9 @@ def targets_at(params: GaitParams, request: StepRequest, t, com_shift=None) -> j
     pelvis = _solve_pelvis(plan, swing_is_left, pelvis_offset, com_offset)
     stance_foot = jnp.zeros(4, pelvis.dtype)
     q_l, q_r = _legs_for(pelvis, plan.pelvis_yaw, stance_foot, plan.swing_foot, swing_is_left)
+    if ankle_offset is not None:
+        q_l = q_l.at[4:6].add(ankle_offset[0])
+        q_r = q_r.at[4:6].add(ankle_offset[1])
     ctrl = jnp.asarray(STAND_CTRL, jnp.float32)
     return ctrl.at[LEFT_LEG].set(q_l).at[RIGHT_LEG].set(q_r)
 
@@ -411,6 +419,7 @@ def planned_com(params: GaitParams, request: StepRequest, t) -> jax.Array:
     return _plan(params, request, jnp.asarray(t, jnp.float32), com_offset, pelvis_offset[2]).com_xy
 
 
+@jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class BalanceGains:
     """Gains of ``balance_shift``, the CoM feedback.
@@ -487,6 +496,14 @@ def balance_shift(
     weight = _weight_on_stance(params, jnp.asarray(t, jnp.float32))
     shift = -weight * (gains.kp * error + gains.kd * velocity)
     return jnp.clip(shift, -gains.max_shift, gains.max_shift)
+
+
+def level_feet(gain, foot_rot: jax.Array) -> jax.Array:
+    """Ankle corrections (2, 2) that turn each foot back towards level: ``-gain * (pitch, roll)``
+    of the measured foot (world frame), as (aky, akx) additions for ``targets_at``."""
+    pitch = jnp.arcsin(jnp.clip(-foot_rot[:, 2, 0], -1.0, 1.0))  # toe down is positive
+    roll = jnp.arcsin(jnp.clip(foot_rot[:, 2, 1], -1.0, 1.0))  # left edge up is positive
+    return -gain * jnp.stack([pitch, roll], axis=-1)
 
 
 class Measurement(NamedTuple):
