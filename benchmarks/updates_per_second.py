@@ -36,6 +36,7 @@ load hits every stage alike); the median call gives the rates, timed after
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import dataclasses
 import json
 import math
@@ -401,6 +402,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         action="store_true",
         help="a smoke run: batch 4, 2 env steps per call, 1 repeat, 1 s settling, 2 baseline steps",
     )
+    parser.add_argument(
+        "--serial-compile",
+        action="store_true",
+        help="compile the stages one after another (default: in parallel threads; compile times"
+        " are then measured while the others compile too)",
+    )
     parser.add_argument("--json", type=Path, help="also write the header and rows to this file")
     args = parser.parse_args(argv)
     if args.quick:
@@ -466,7 +473,10 @@ def _error(err: Exception) -> dict:
 
 
 def measure_batch(
-    batch: int, preparers: dict[str, Callable[[int], Stage | None]], repeats: int
+    batch: int,
+    preparers: dict[str, Callable[[int], Stage | None]],
+    repeats: int,
+    parallel: bool = True,
 ) -> dict:
     """One row: every stage compiled and warmed up, then timed round-robin.
 
@@ -475,15 +485,22 @@ def measure_batch(
     """
     row: dict = {"batch": batch}
     stages = {}
-    for name, prepare in preparers.items():
-        print(f"batch {batch}: compiling {name} ...", flush=True)
+
+    def prepare_one(name: str):
         try:
-            stage = prepare(batch)
+            return preparers[name](batch)
         except Exception as err:  # an out-of-memory batch ends that stage, not the run
-            row[name] = _error(err)
-            continue
-        if stage is None:
-            row[name] = None
+            return _error(err)
+
+    print(f"batch {batch}: compiling and warming up {', '.join(preparers)} ...", flush=True)
+    # XLA compiles with the GIL released, so the stages' compiles overlap in threads: on a GPU
+    # host each takes minutes of one CPU core. Only the timing below must run one stage at a time.
+    workers = len(preparers) if parallel else 1
+    with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:
+        prepared = dict(zip(preparers, pool.map(prepare_one, preparers), strict=True))
+    for name, stage in prepared.items():
+        if isinstance(stage, dict) or stage is None:
+            row[name] = stage
         else:
             stages[name] = stage
     print(f"batch {batch}: timing {', '.join(stages) or 'nothing'} ...", flush=True)
@@ -518,6 +535,7 @@ def main(argv=None) -> int:
         "repeats": args.repeats,
         "settle_s": args.settle_s,
         "compilation_cache": not args.no_cache,
+        "parallel_compile": not args.serial_compile,
         "host": platform.node(),
     }
     print(" ".join(f"{k}={v}" for k, v in header.items()), flush=True)
@@ -536,7 +554,7 @@ def main(argv=None) -> int:
         except Exception as err:
             baseline = _error(err)
     for batch in args.batch_sizes:
-        row = measure_batch(batch, preparers, args.repeats)
+        row = measure_batch(batch, preparers, args.repeats, parallel=not args.serial_compile)
         rate = (baseline or {}).get("env_steps_per_s")
         if rate and row.get("training") and "env_steps_per_s" in row["training"]:
             row["training"]["vs_baseline"] = row["training"]["env_steps_per_s"] / rate

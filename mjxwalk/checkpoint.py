@@ -8,6 +8,7 @@ as a ``jax.Array`` on the default device and Python scalars as Python scalars.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -144,6 +145,7 @@ class Checkpoints:
         except (ValueError, KeyError, TypeError, IndexError, OSError) as err:
             # JSON and tensorstore read errors are ValueErrors, missing files OSErrors, and a
             # structure that does not match raises ValueError or KeyError.
+            _silence_abandoned_reads()
             raise UserError(
                 f"checkpoint {step} in {self.directory} cannot be restored: {_short_reason(err)}"
             ) from err
@@ -225,6 +227,29 @@ def _layout_problem(stored: Any, template: Any) -> str | None:
         return None
     more = f" (and {len(problems) - 1} more differences)" if len(problems) > 1 else ""
     return problems[0] + more
+
+
+def _silence_abandoned_reads() -> None:
+    """Drops the noise of the reads that a failed restore leaves behind.
+
+    When one array of a checkpoint fails to read, orbax stops waiting and closes its event loop
+    while tensorstore is still reading the other arrays. Each of those reads then reports
+    ``RuntimeError('Event loop is closed')`` through ``sys.unraisablehook``, which prints a
+    traceback after the user's one-line error. Only that exact error is dropped; anything else
+    still reaches the previous hook.
+    """
+    previous = sys.unraisablehook
+    if getattr(previous, "_mjxwalk_silences_abandoned_reads", False):
+        return
+
+    def hook(unraisable: Any) -> None:
+        error = unraisable.exc_value
+        if isinstance(error, RuntimeError) and str(error) == "Event loop is closed":
+            return
+        previous(unraisable)
+
+    hook._mjxwalk_silences_abandoned_reads = True  # type: ignore[attr-defined]
+    sys.unraisablehook = hook
 
 
 def _abstract_leaf(leaf: Any) -> Any:
