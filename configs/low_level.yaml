@@ -58,4 +58,5 @@ train:
   checkpoint_every: 20
   keep_checkpoints: 3
   save_replay: true
+  save_env_state: true
   episodes_per_chunk: 1000

@@ -229,6 +229,9 @@ class TrainConfig:
     checkpoint_every: int = 20  # chunks between checkpoints
     keep_checkpoints: int = 3
     save_replay: bool = True  # leave the replay memory out of checkpoints when false
+    # Leave the env states out of checkpoints when false (about 67 KB per env: 275 MB at 4096);
+    # a resumed run then starts every env on a fresh episode.
+    save_env_state: bool = True
     episodes_per_chunk: int = 1000  # cap on episodes.jsonl lines per chunk (a uniform sample)
 
     def validate(self, where: str) -> None:

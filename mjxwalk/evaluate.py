@@ -217,7 +217,7 @@ def load_policy(run_dir: str | Path, cfg, step: int | None) -> Policy:
         chosen = steps[-1] if step is None else step
         trainer_ = trainer.make_train(cfg)
         abstract = jax.eval_shape(trainer_.init, jax.random.PRNGKey(cfg.seed))
-        state = trainer.restore_state(ckpts, abstract, trainer_, cfg, chosen)
+        state = trainer.restore_state(ckpts, abstract, trainer_, cfg, chosen, refill=False)
     return Policy(trainer=trainer_, params=state.params, step=chosen, updates=int(state.updates))
 
 

@@ -509,21 +509,41 @@ def _fill_empty(stripped, template):
     return treedef.unflatten(out)
 
 
-def save_state(ckpts, state: TrainState, cfg: Config) -> None:
-    """Saves the full state under its update count, the replay memory too unless
-    ``train.save_replay`` is false (then a resumed run refills it)."""
+def _lean(state, cfg: Config):
+    """``state`` without the parts the config leaves out of checkpoints."""
     if not cfg.train.save_replay:
         state = state.replace(replay=None)
-    ckpts.save(int(state.updates), _strip_empty(state))
+    if not cfg.train.save_env_state:
+        state = state.replace(env=None)
+    return state
 
 
-def restore_state(ckpts, abstract: TrainState, trainer: Trainer, cfg: Config, step=None):
-    """The state of checkpoint ``step`` (the latest when None), shaped like ``abstract``."""
-    template = abstract if cfg.train.save_replay else abstract.replace(replay=None)
+def save_state(ckpts, state: TrainState, cfg: Config) -> None:
+    """Saves the state under its update count, without the replay memory when
+    ``train.save_replay`` is false (a resumed run refills it) and without the env states when
+    ``train.save_env_state`` is false (a resumed run starts fresh episodes)."""
+    ckpts.save(int(state.updates), _strip_empty(_lean(state, cfg)))
+
+
+def restore_state(
+    ckpts, abstract: TrainState, trainer: Trainer, cfg: Config, step=None, *, refill=True
+):
+    """The state of checkpoint ``step`` (the latest when None), shaped like ``abstract``.
+
+    With ``refill`` false, the parts the config leaves out of checkpoints stay None (evaluation
+    needs only the parameters, and a fresh replay memory and env batch cost memory and a compile).
+    """
+    template = _lean(abstract, cfg)
     restored = _fill_empty(ckpts.restore(_strip_empty(template), step), template)
+    if not refill or (cfg.train.save_replay and cfg.train.save_env_state):
+        return restored
+    # The left-out parts come from a fresh init; its key is derived from the restored one, so a
+    # resumed run's new episodes differ from the first run's.
+    fresh = jax.jit(trainer.init)(jax.random.fold_in(restored.key, 1))
     if not cfg.train.save_replay:
-        empty = jax.jit(trainer.init)(jax.random.PRNGKey(0)).replay
-        restored = restored.replace(replay=empty)
+        restored = restored.replace(replay=fresh.replay)
+    if not cfg.train.save_env_state:
+        restored = restored.replace(env=fresh.env)
     return restored
 
 

@@ -228,11 +228,13 @@ def test_paper_mode_updates_once_per_valid_transition(low_env, runs, abstract_st
     assert all(jax.tree.leaves(close))
 
 
-def test_checkpoint_without_replay_restores_an_empty_memory(tmp_path, low_env, runs):
+def test_lean_checkpoint_restores_an_empty_memory_and_fresh_episodes(tmp_path, low_env, runs):
     import dataclasses
 
     cfg = low_env.env.config
-    lean_cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, save_replay=False))
+    lean_cfg = dataclasses.replace(
+        cfg, train=dataclasses.replace(cfg.train, save_replay=False, save_env_state=False)
+    )
     trainer = trainer_lib.make_train(lean_cfg, low_env.env)
     abstract = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
     full = restore(runs["a"], abstract, trainer_lib.make_train(cfg, low_env.env))
@@ -241,6 +243,8 @@ def test_checkpoint_without_replay_restores_an_empty_memory(tmp_path, low_env, r
     with Checkpoints(tmp_path / "ckpt", read_only=True) as ckpts:
         back = trainer_lib.restore_state(ckpts, abstract, trainer, lean_cfg)
     assert int(back.replay.size) == 0 and int(full.replay.size) > 0
+    # fresh episodes in place of the saved ones
+    assert np.all(np.asarray(back.env.steps) == 0) and np.any(np.asarray(full.env.steps) > 0)
     same = jax.tree.map(lambda x, y: bool(jnp.array_equal(x, y)), back.params, full.params)
     assert all(jax.tree.leaves(same))
     assert int(back.updates) == int(full.updates)
