@@ -15,7 +15,11 @@ origin; axes the foot's), with the pelvis upright at the ``stand`` keyframe's he
 ankles and the stance foot assumed to stay put. At every instant the pelvis position is solved so
 that the whole-body CoM (legs from ``leg_ik.leg_com``, the rest held at the stand pose) sits on
 the planned CoM point, and both legs come from ``leg_ik.inverse``. The arms, neck and back hold
-their ``stand`` targets. The plan is open loop; ``balance_correction`` is the optional feedback.
+their ``stand`` targets.
+
+The plan itself (``targets_at``, ``trajectory``) is open loop. ``closed_loop_targets`` adds the
+feedback that the soft MuJoCo floor makes necessary (``balance_shift``, ``level_pelvis``,
+``track_feet``), and ``rollout_footstep`` runs it in MJX.
 
 Paper mapping (Sec. 3.4.1): actions 0 and 1 step forward with the left and right foot from feet
 side by side; actions 2 and 3 bring the left and right foot from behind to beside the other
@@ -80,6 +84,7 @@ class GaitParams:
       swing: duration of its move at height.
       place: duration of its descent.
       shift_back: duration of the CoM's return to between the feet.
+      settle: how long the end pose is held before the footstep counts as done.
       com_inset: how far (m) the single-support CoM point sits from the stance sole centre towards
         the swing foot; 0 puts it over the middle of the stance foot.
       com_forward: how far (m) the CoM point sits in front of the sole centre, in single and double
@@ -102,6 +107,7 @@ class GaitParams:
     swing: float = 0.4
     place: float = 0.2
     shift_back: float = 1.2
+    settle: float = 0.0
     com_inset: float = 0.02
     com_forward: float = 0.0
     crouch: float = 0.08
@@ -110,7 +116,7 @@ class GaitParams:
     @property
     def duration(self) -> float:
         """Length of one footstep (s)."""
-        return self.shift + self.lift + self.swing + self.place + self.shift_back
+        return self.shift + self.lift + self.swing + self.place + self.shift_back + self.settle
 
 
 class StepRequest(NamedTuple):
@@ -380,7 +386,7 @@ def _solve_pelvis(plan: _Plan, swing_is_left, pelvis_offset, com_offset, iterati
 
 
 def targets_at(
-    params: GaitParams, request: StepRequest, t, com_shift=None, ankle_offset=None
+    params: GaitParams, request: StepRequest, t, com_shift=None, leg_offset=None
 ) -> jax.Array:
     """The 30 servo targets (DRC order, as ``data.ctrl``) at time ``t`` (s) into the footstep.
 
@@ -393,8 +399,8 @@ def targets_at(
       t: time (s) since the footstep began.
       com_shift: optional (2,) offset (m) added to the planned CoM point, in the stance foot's
         frame: the balance feedback's output (``balance_shift``). None or zero: the open-loop plan.
-      ankle_offset: optional (2, 2) additions (rad) to the (aky, akx) targets of the left and
-        right ankle (``level_feet``).
+      leg_offset: optional (2, 6) additions (rad) to the left and right leg's joint targets
+        (hpz, hpx, hpy, kny, aky, akx), e.g. ``level_pelvis``'s.
     """
     t = jnp.asarray(t, jnp.float32)
     pelvis_offset, com_offset = _stand_geometry()
@@ -405,9 +411,9 @@ def targets_at(
     pelvis = _solve_pelvis(plan, swing_is_left, pelvis_offset, com_offset)
     stance_foot = jnp.zeros(4, pelvis.dtype)
     q_l, q_r = _legs_for(pelvis, plan.pelvis_yaw, stance_foot, plan.swing_foot, swing_is_left)
-    if ankle_offset is not None:
-        q_l = q_l.at[4:6].add(ankle_offset[0])
-        q_r = q_r.at[4:6].add(ankle_offset[1])
+    if leg_offset is not None:
+        q_l = q_l + leg_offset[0]
+        q_r = q_r + leg_offset[1]
     ctrl = jnp.asarray(STAND_CTRL, jnp.float32)
     return ctrl.at[LEFT_LEG].set(q_l).at[RIGHT_LEG].set(q_r)
 
@@ -422,88 +428,19 @@ def planned_com(params: GaitParams, request: StepRequest, t) -> jax.Array:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class BalanceGains:
-    """Gains of ``balance_shift``, the CoM feedback.
+    """Gains of the closed-loop corrections (``closed_loop_targets``).
 
     Attributes:
-      kp: CoM position gain (m of shift per m of error).
-      kd: CoM velocity gain (s).
-      max_shift: clip (m) on each component of the shift.
+      com_kp: CoM position gain of ``balance_shift`` (m of shift per m of error).
+      com_kd: its CoM velocity gain (s).
+      max_shift: clip (m) on each component of that shift.
+      pelvis: gain of ``level_pelvis`` (rad of stance-hip correction per rad of pelvis tilt).
     """
 
-    kp: float = 2.0
-    kd: float = 0.3
+    com_kp: float = 2.0
+    com_kd: float = 0.3
     max_shift: float = 0.08
-
-
-def com_state(body_mass: jax.Array, data) -> tuple[jax.Array, jax.Array]:
-    """Whole-body CoM position and velocity (each (3,), world frame) of one MJX state.
-
-    The position is MuJoCo's ``subtree_com`` of the world body. The velocity is the mass-weighted
-    mean of the bodies' CoM velocities, from ``cvel`` (MuJoCo's spatial velocities, whose linear
-    part is taken at the CoM of each body's kinematic tree, ``subtree_com`` of the pelvis here).
-
-    Args:
-      body_mass: (nbody,) ``mjx_model.body_mass``.
-      data: an unbatched ``mjx.Data`` after ``mjx.step`` or ``mjx.forward``.
-    """
-    root = data.subtree_com[1]
-    ang, lin = data.cvel[:, :3], data.cvel[:, 3:]
-    vel = lin + jnp.cross(ang, data.xipos - root)
-    total = jnp.sum(body_mass)
-    return data.subtree_com[0], body_mass @ vel / total
-
-
-def balance_shift(
-    gains: BalanceGains,
-    params: GaitParams,
-    request: StepRequest,
-    t,
-    com_pos: jax.Array,
-    com_vel: jax.Array,
-    stance_pos: jax.Array,
-    stance_rot: jax.Array,
-) -> jax.Array:
-    """The CoM feedback: a shift of the planned CoM point against the measured CoM error.
-
-    The error is the measured CoM minus the planned one, both in the stance foot's frame (yawed
-    with the foot, origin at its ankle). The shift is ``-(kp * error + kd * velocity)``, clipped;
-    pass it to ``targets_at`` as ``com_shift``.
-
-    Why it is needed: the floor is soft (MuJoCo's default contact softness, a few mm under one
-    foot), and a foot's rolling stiffness on it is below the robot's gravity toppling stiffness
-    (m g h), so standing on one foot is statically unstable without feedback; it diverges within
-    about a second.
-
-    Args:
-      gains: feedback gains.
-      params: the gait.
-      request: the footstep being executed.
-      t: time into it (s).
-      com_pos: (3,) measured whole-body CoM (world), e.g. from ``com_state``.
-      com_vel: (3,) its velocity.
-      stance_pos: (3,) the stance foot body's world position (``data.xpos``).
-      stance_rot: (3, 3) its world rotation (``data.xmat``).
-
-    Returns:
-      (2,) ``com_shift`` in the stance foot's frame.
-    """
-    yaw = jnp.arctan2(stance_rot[1, 0], stance_rot[0, 0])
-    r = _yaw_rot2(-yaw)
-    error = r @ (com_pos[:2] - stance_pos[:2]) - planned_com(params, request, t)
-    velocity = r @ com_vel[:2]
-    # Full feedback on one foot, none with the weight between the feet (stable on its own there,
-    # and the feedback would only stir the MJX contacts), blended with the weight shift.
-    weight = _weight_on_stance(params, jnp.asarray(t, jnp.float32))
-    shift = -weight * (gains.kp * error + gains.kd * velocity)
-    return jnp.clip(shift, -gains.max_shift, gains.max_shift)
-
-
-def level_feet(gain, foot_rot: jax.Array) -> jax.Array:
-    """Ankle corrections (2, 2) that turn each foot back towards level: ``-gain * (pitch, roll)``
-    of the measured foot (world frame), as (aky, akx) additions for ``targets_at``."""
-    pitch = jnp.arcsin(jnp.clip(-foot_rot[:, 2, 0], -1.0, 1.0))  # toe down is positive
-    roll = jnp.arcsin(jnp.clip(foot_rot[:, 2, 1], -1.0, 1.0))  # left edge up is positive
-    return -gain * jnp.stack([pitch, roll], axis=-1)
+    pelvis: float = 1.0
 
 
 class Measurement(NamedTuple):
@@ -513,13 +450,96 @@ class Measurement(NamedTuple):
     com_vel: jax.Array  # (3,)
     foot_pos: jax.Array  # (2, 3) left, right foot body positions (data.xpos)
     foot_rot: jax.Array  # (2, 3, 3) their rotations (data.xmat)
+    pelvis_rot: jax.Array  # (3, 3)
 
 
-def measure(body_mass: jax.Array, foot_bodies, data) -> Measurement:
-    """A ``Measurement`` of one unbatched ``mjx.Data`` (``foot_bodies``: left, right body ids)."""
+def com_state(body_mass: jax.Array, data) -> tuple[jax.Array, jax.Array]:
+    """Whole-body CoM position and velocity (each (3,), world frame) of one MJX state.
+
+    The position is MuJoCo's ``subtree_com`` of the world body. The velocity is the mass-weighted
+    mean of the bodies' CoM velocities, from ``cvel`` (MuJoCo's spatial velocities, whose linear
+    part is taken at the CoM of each body's kinematic tree: ``subtree_com`` of the pelvis, body 1).
+
+    Args:
+      body_mass: (nbody,) ``mjx_model.body_mass``.
+      data: an unbatched ``mjx.Data`` after ``mjx.step`` or ``mjx.forward``.
+    """
+    root = data.subtree_com[1]
+    ang, lin = data.cvel[:, :3], data.cvel[:, 3:]
+    vel = lin + jnp.cross(ang, data.xipos - root)
+    return data.subtree_com[0], body_mass @ vel / jnp.sum(body_mass)
+
+
+def measure(body_mass: jax.Array, foot_bodies, pelvis_body, data) -> Measurement:
+    """A ``Measurement`` of one unbatched ``mjx.Data``.
+
+    Args:
+      body_mass: (nbody,) ``mjx_model.body_mass``.
+      foot_bodies: (2,) left and right foot body ids (``Atlas.foot_bodies``).
+      pelvis_body: the pelvis body id.
+      data: the state.
+    """
     com, vel = com_state(body_mass, data)
     feet = jnp.asarray(foot_bodies)
-    return Measurement(com, vel, data.xpos[feet], data.xmat[feet])
+    return Measurement(com, vel, data.xpos[feet], data.xmat[feet], data.xmat[pelvis_body])
+
+
+def balance_shift(
+    gains: BalanceGains, params: GaitParams, request: StepRequest, t, m: Measurement
+) -> jax.Array:
+    """The CoM feedback: a shift of the planned CoM point against the measured CoM error.
+
+    The error is the measured CoM minus the planned one, both in the stance foot's frame (yawed
+    with the foot, origin at its ankle). The shift is ``-(com_kp * error + com_kd * velocity)``,
+    clipped to ``max_shift``; ``targets_at`` takes it as ``com_shift``.
+
+    Why it is needed: the floor is soft (MuJoCo's default contact softness: the loaded stance foot
+    sinks 5-10 mm at its outer edge), and one foot's rolling stiffness on it (about 1700 N m/rad)
+    is below the robot's toppling stiffness m g h (about 1900 N m/rad). Standing on one foot is
+    then statically unstable: open loop, the robot rolls over the stance foot within a second or
+    two however slowly the weight is shifted.
+
+    Args:
+      gains: feedback gains.
+      params: the gait.
+      request: the footstep being executed.
+      t: time into it (s).
+      m: the measurement.
+
+    Returns:
+      (2,) ``com_shift`` in the stance foot's frame.
+    """
+    stance = 1 - request.swing
+    stance_rot = m.foot_rot[stance]
+    r = _yaw_rot2(-jnp.arctan2(stance_rot[1, 0], stance_rot[0, 0]))
+    error = r @ (m.com_pos[:2] - m.foot_pos[stance, :2]) - planned_com(params, request, t)
+    velocity = r @ m.com_vel[:2]
+    # The feedback runs in double support too: turned down there (tried, with the gain ramped by
+    # the weight on the stance foot), the CoM drifted and the second footstep failed.
+    shift = -(gains.com_kp * error + gains.com_kd * velocity)
+    return jnp.clip(shift, -gains.max_shift, gains.max_shift)
+
+
+def level_pelvis(
+    gains: BalanceGains, params: GaitParams, request: StepRequest, t, m: Measurement
+) -> jax.Array:
+    """Stance-hip corrections that turn a tilted pelvis back to level, as ``leg_offset`` (2, 6).
+
+    The hip servos give under the upper body's weight (on one foot the stance hip roll carries
+    some 150 N m, about 0.03 rad at its gain), so the pelvis droops towards the swing foot and,
+    uncorrected, the swing foot landed 3 cm inside its target. Rotating the stance hip by the
+    measured pelvis roll and pitch (``+gains.pelvis`` times each, on hpx and hpy) levels it again.
+    The correction is scaled by the share of the weight shift done, since with both feet down the
+    other leg would fight it.
+    """
+    roll = jnp.arcsin(jnp.clip(m.pelvis_rot[2, 1], -1.0, 1.0))  # left side up is positive
+    pitch = jnp.arcsin(jnp.clip(-m.pelvis_rot[2, 0], -1.0, 1.0))  # nose down is positive
+    weight = _weight_on_stance(params, jnp.asarray(t, jnp.float32))
+    hip = gains.pelvis * weight * jnp.stack([roll, pitch])
+    row = jnp.zeros(6, hip.dtype).at[1:3].set(hip)
+    none = jnp.zeros(6, hip.dtype)
+    stance_is_left = request.swing == 1
+    return jnp.where(stance_is_left, jnp.stack([row, none]), jnp.stack([none, row]))
 
 
 def track_feet(
@@ -527,12 +547,12 @@ def track_feet(
 ) -> StepRequest:
     """Re-bases a footstep on the measured feet, twice: as it starts, and at touchdown.
 
-    At the first control step (``t < dt``) the swing foot's start becomes where it really is;
-    a step that ends at the swing foot's home (beside the stance foot) keeps that end, any other
-    keeps its displacement (``replan``). At touchdown (the first control step at or after the end
-    of ``place``) the end becomes where the foot landed, so the shift back does not fight a
-    landing error. In between, the request is held. Re-basing continuously instead lets a foot
-    that slides drag the plan with it (tried: the swing foot then slid 8 cm during the shift).
+    At the first control step (``t < dt``) the swing foot's start becomes where it really is. A
+    step that ends at the swing foot's home (``start + step == 0``: bringing the feet together)
+    keeps that end; any other keeps its displacement (``replan``). At touchdown (the first control
+    step at or after the end of ``place``) the end becomes where the foot landed, so the shift back
+    does not fight a landing error. In between, the request is held. Re-basing continuously instead
+    lets a foot that slides drag the plan along (tried: the swing foot slid 8 cm during the shift).
 
     Args:
       params: the gait.
@@ -546,15 +566,9 @@ def track_feet(
       The request to use now; feed it back as ``held``.
     """
     t = jnp.asarray(t, jnp.float32)
-    swing = base.swing
-    stance_i = 1 - swing
+    swing, stance = base.swing, 1 - base.swing
     start = measured_start(
-        params,
-        swing,
-        m.foot_pos[stance_i],
-        m.foot_rot[stance_i],
-        m.foot_pos[swing],
-        m.foot_rot[swing],
+        params, swing, m.foot_pos[stance], m.foot_rot[stance], m.foot_pos[swing], m.foot_rot[swing]
     )
     keep_end = jnp.all(jnp.abs(base.start + base.step) < 1e-6)
     began = replan(base, start, keep_end)
@@ -567,6 +581,83 @@ def track_feet(
         return jnp.where(first, a, jnp.where(touchdown, c, b))
 
     return jax.tree.map(pick, began, held, landed)
+
+
+def closed_loop_targets(
+    params: GaitParams,
+    gains: BalanceGains,
+    base: StepRequest,
+    held: StepRequest,
+    t,
+    dt: float,
+    m: Measurement,
+) -> tuple[jax.Array, StepRequest]:
+    """The servo targets with all feedback: ``track_feet``, ``balance_shift``, ``level_pelvis``.
+
+    Call once per control step; start with ``held = base`` and feed the returned request back.
+
+    Returns:
+      ``(ctrl (30,), held)``.
+    """
+    request = track_feet(params, base, held, t, dt, m)
+    shift = balance_shift(gains, params, request, t, m)
+    offset = level_pelvis(gains, params, request, t, m)
+    return targets_at(params, request, t, shift, offset), request
+
+
+class FootstepTrace(NamedTuple):
+    """Per physics step of ``rollout_footstep`` (leading axis: time)."""
+
+    pelvis_pos: jax.Array  # (T, 3)
+    torso_up_z: jax.Array  # (T,) z of the torso's up axis: cos of its tilt
+    foot_pos: jax.Array  # (T, 2, 3)
+
+
+def rollout_footstep(
+    mjx_model,
+    params: GaitParams,
+    gains: BalanceGains,
+    bodies: tuple[int, int, int, int],
+    data,
+    base: StepRequest,
+    n_steps: int,
+):
+    """One footstep in MJX under ``closed_loop_targets``, one control step per physics step.
+
+    Unbatched and pure (vmap and jit it outside; ``n_steps`` must be static). The control runs at
+    the physics rate because the soft-floor balance needs it fast; its cost is small next to
+    ``mjx.step``.
+
+    Args:
+      mjx_model: the MJX model.
+      params: the gait.
+      gains: the feedback gains.
+      bodies: ``(left foot, right foot, pelvis, torso)`` body ids.
+      data: the start state.
+      base: the footstep.
+      n_steps: physics steps to run (``num_samples(params, dt) - 1`` covers the footstep; more
+        hold its end pose under feedback).
+
+    Returns:
+      ``(data, FootstepTrace)``.
+    """
+    from mujoco import mjx  # here, so that the pure planning code needs no MJX
+
+    dt = float(mjx_model.opt.timestep)
+    left, right, pelvis, torso = bodies
+    feet = jnp.array([left, right])
+
+    def step(carry, i):
+        d, held = carry
+        t = i.astype(jnp.float32) * dt
+        m = measure(mjx_model.body_mass, feet, pelvis, d)
+        ctrl, held = closed_loop_targets(params, gains, base, held, t, dt, m)
+        d = mjx.step(mjx_model, d.replace(ctrl=ctrl))
+        trace = FootstepTrace(d.xpos[pelvis], d.xmat[torso, 2, 2], d.xpos[feet])
+        return (d, held), trace
+
+    (data, _), trace = jax.lax.scan(step, (data, base), jnp.arange(n_steps))
+    return data, trace
 
 
 def num_samples(params: GaitParams, dt: float) -> int:
