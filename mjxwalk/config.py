@@ -264,6 +264,67 @@ class TrainConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class GaitConfig:
+    """The step generator's gait (``mjxwalk.env.stepgen.GaitParams``): lengths in m, durations
+    in s. The high and mixed levels execute their six actions with it."""
+
+    step_length: float = 0.2  # forward step of actions 0-3
+    step_height: float = 0.03  # swing foot clearance
+    stance_width: float = 0.223  # ankle-to-ankle with the feet side by side (the stand pose's)
+    turn_deg: float = 10.0  # heading change of the turns, actions 4 and 5 (Sec. 3.4.1)
+    shift: float = 1.2  # the centre of mass moves over the stance foot
+    lift: float = 0.2  # the swing foot rises
+    swing: float = 0.4  # it moves at height
+    place: float = 0.2  # it comes down
+    shift_back: float = 1.2  # the centre of mass returns to between the feet
+
+    def validate(self, where: str) -> None:
+        _check_range(where, "step_length", self.step_length, 0.0, 0.6, " m")
+        _check_range(where, "step_height", self.step_height, 0.0, 0.2, " m")
+        _check_range(where, "stance_width", self.stance_width, 0.15, 0.4, " m")
+        _check_range(where, "turn_deg", self.turn_deg, 0.0, 45.0, " deg")
+        for name in ("shift", "lift", "swing", "place", "shift_back"):
+            _check_range(where, name, getattr(self, name), 0.05, 10.0, " s")
+
+
+EXPLORERS = ("epsilon", "annealing")
+
+
+@dataclasses.dataclass(frozen=True)
+class StepsConfig:
+    """The high- and mixed-level phases (Sec. 3.4, 3.5): episodes of whole-step actions."""
+
+    max_actions: int = 300  # time limit of an episode, in actions
+    angle_threshold_deg: float = 10.0  # Sec. 3.4.5: above it the reward is the angle's decrease
+    # Sec. 3.3.2.7 / 4.2: replace dangerous actions by the next-best safe one (counted either way)
+    safe_mode: bool = False
+    explorer: str = "epsilon"  # epsilon (train.epsilon_*) or annealing (Sec. 3.4.3, Eq. 8-9)
+    anneal_iterations: int = 4
+    anneal_temperature_start: float = 1.0
+    anneal_temperature_end: float = 0.1
+    anneal_decay_updates: int = 20000
+
+    def validate(self, where: str) -> None:
+        if not 1 <= self.max_actions <= 100_000:
+            raise ConfigError(f"{where}.max_actions must be in [1, 100000], got {self.max_actions}")
+        _check_range(where, "angle_threshold_deg", self.angle_threshold_deg, 0.0, 180.0, " deg")
+        if self.explorer not in EXPLORERS:
+            raise ConfigError(
+                f"{where}.explorer must be one of {list(EXPLORERS)}, got {self.explorer!r}"
+            )
+        if not 1 <= self.anneal_iterations <= 1000:
+            raise ConfigError(
+                f"{where}.anneal_iterations must be in [1, 1000], got {self.anneal_iterations}"
+            )
+        _check_positive(where, "anneal_temperature_start", self.anneal_temperature_start)
+        _check_positive(where, "anneal_temperature_end", self.anneal_temperature_end)
+        if self.anneal_decay_updates < 1:
+            raise ConfigError(
+                f"{where}.anneal_decay_updates must be >= 1, got {self.anneal_decay_updates}"
+            )
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     """A whole run."""
 
@@ -274,6 +335,8 @@ class Config:
     sim: SimConfig = dataclasses.field(default_factory=SimConfig)
     agent: AgentConfig = dataclasses.field(default_factory=AgentConfig)
     train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
+    gait: GaitConfig = dataclasses.field(default_factory=GaitConfig)
+    steps: StepsConfig = dataclasses.field(default_factory=StepsConfig)
 
     def validate(self, where: str = "config") -> None:
         if self.phase not in PHASES:

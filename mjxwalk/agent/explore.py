@@ -2,9 +2,11 @@
 
 Sec. 3.4.3: "A random value between zero and one is generated, and if it is less than some value
 epsilon, then a random action is selected instead of the action selected by the neural network."
-Sec. 3.6.4 adds shaping (replaying recorded actions, possibly mutated). Both are an ``Explorer``:
-``(key, greedy_action, step) -> (action, explored)``, so the trainer does not care which one it
-holds. ``explored`` is returned so the metrics can count how often the policy was overridden.
+Sec. 3.6.4 adds shaping (replaying recorded actions, possibly mutated), and the high level has
+simulated annealing (``mjxwalk.agent.anneal``). Each is an ``Explorer``:
+``(key, greedy_action, step, env_state) -> (action, explored)``, so the trainer does not care which
+one it holds; ``env_state`` (one env's state) is there for explorers that look at the state.
+``explored`` is returned so the metrics can count how often the policy was overridden.
 
 Everything is a ``jnp.where`` on a coin flip, so it is pure, jit- and vmap-friendly, and works
 for any action pytree: uint32 low-level codes, int32 high-level ids, or one-hots.
@@ -27,6 +29,7 @@ class Explorer(Protocol):
         key: PRNG key, used once (split inside if more draws are needed).
         greedy_action: the action the network chose (any pytree, unbatched).
         step: int (), the global environment step, for schedules.
+        env_state: the env's state (unbatched); explorers that do not need it ignore it.
 
     Returns:
         ``(action, explored)``: an action pytree like ``greedy_action``, and bool () True where it
@@ -34,7 +37,7 @@ class Explorer(Protocol):
     """
 
     def __call__(
-        self, key: jax.Array, greedy_action: chex.ArrayTree, step: jax.Array
+        self, key: jax.Array, greedy_action: chex.ArrayTree, step: jax.Array, env_state=None
     ) -> tuple[chex.ArrayTree, jax.Array]: ...
 
 
@@ -105,13 +108,14 @@ def make_epsilon_greedy(
             ``mjxwalk.env.actions.random_code``, or ``randint`` over the 6 high-level ids).
 
     Returns:
-        ``explore(key, greedy_action, step) -> (action, explored)``.
+        ``explore(key, greedy_action, step, env_state=None) -> (action, explored)``.
     """
     linear_epsilon(0, start, end, decay_steps)  # validate the schedule now, not inside a jit
 
     def explore(
-        key: jax.Array, greedy_action: chex.ArrayTree, step: jax.Array
+        key: jax.Array, greedy_action: chex.ArrayTree, step: jax.Array, env_state=None
     ) -> tuple[chex.ArrayTree, jax.Array]:
+        del env_state  # epsilon-greedy does not look at the state
         coin_key, action_key = jax.random.split(key)
         epsilon = linear_epsilon(step, start, end, decay_steps)
         return epsilon_greedy(coin_key, greedy_action, random_action_fn(action_key), epsilon)

@@ -32,7 +32,7 @@ QOfAction = Callable[[jax.Array], jax.Array]
 
 
 def greedy_joint_action_trace(
-    q_of_action: QOfAction, order: jax.Array
+    q_of_action: QOfAction, order: jax.Array, allowed: jax.Array | None = None
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Figure 11 step by step, over any number of joints ``n = len(order)``.
 
@@ -41,6 +41,8 @@ def greedy_joint_action_trace(
             vmappable (pure JAX).
         order: int (n,), the joints to visit, first to last; normally a permutation of
             ``range(n)``. A joint listed twice is simply reconsidered.
+        allowed: optional bool (n, 3), which of keep / increase / decrease each joint may take
+            (the safeguard's mask); a barred choice scores -inf, and keep is always allowed.
 
     Returns:
         ``(values, step_q, step_choice)``: the final joint directions float32 (n,); ``step_q``
@@ -57,6 +59,8 @@ def greedy_joint_action_trace(
         candidates = jnp.broadcast_to(values, (3, n)).at[:, joint].set(CHOICES)
         qs = jax.vmap(q_of_action)(candidates)
         chex.assert_shape(qs, (3,))
+        if allowed is not None:
+            qs = jnp.where(allowed[joint].at[0].set(True), qs, -jnp.inf)
         best = jnp.argmax(qs).astype(jnp.int32)  # first maximum: keep, increase, decrease
         return candidates[best], (qs.astype(jnp.float32), best)
 
@@ -65,20 +69,21 @@ def greedy_joint_action_trace(
 
 
 def greedy_joint_action_in_order(
-    q_of_action: QOfAction, order: jax.Array
+    q_of_action: QOfAction, order: jax.Array, allowed: jax.Array | None = None
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The Figure 11 construction over the 15 walking joints in a given order.
 
     Args:
         q_of_action: float32 (15,) joint directions -> Q, shape (); vmappable.
         order: int (15,), a permutation of ``range(15)``.
+        allowed: optional bool (15, 3) mask, as ``greedy_joint_action_trace``.
 
     Returns:
         ``(code, values, q)``: the action as a uint32 code (``actions.encode``), its joint
         directions float32 (15,), and Q of that final action, float32 ().
     """
     chex.assert_shape(order, (actions.NUM_JOINTS,))
-    values, step_q, step_choice = greedy_joint_action_trace(q_of_action, order)
+    values, step_q, step_choice = greedy_joint_action_trace(q_of_action, order, allowed)
     # The last step's winner IS the final action, so its score is Q(final) with no 46th call.
     q = step_q[-1, step_choice[-1]]
     return actions.encode(values), values, q
@@ -108,7 +113,11 @@ def _head_q(module: QNetwork, params: chex.ArrayTree, obs: jax.Array) -> QOfActi
 
 
 def greedy_from_params_in_order(
-    module: QNetwork, params: chex.ArrayTree, obs: jax.Array, order: jax.Array
+    module: QNetwork,
+    params: chex.ArrayTree,
+    obs: jax.Array,
+    order: jax.Array,
+    allowed: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``greedy_joint_action_in_order`` for a ``QNetwork``: embed ``obs`` once, 45 heads.
 
@@ -122,11 +131,15 @@ def greedy_from_params_in_order(
         ``(code, values, q)`` as ``greedy_joint_action_in_order``.
     """
     chex.assert_rank(obs, 1)
-    return greedy_joint_action_in_order(_head_q(module, params, obs), order)
+    return greedy_joint_action_in_order(_head_q(module, params, obs), order, allowed)
 
 
 def greedy_from_params(
-    module: QNetwork, params: chex.ArrayTree, obs: jax.Array, key: jax.Array
+    module: QNetwork,
+    params: chex.ArrayTree,
+    obs: jax.Array,
+    key: jax.Array,
+    allowed: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``greedy_joint_action`` for a ``QNetwork``: a random joint order from ``key``.
 
@@ -135,22 +148,25 @@ def greedy_from_params(
         params: its variables.
         obs: float (D,), one state.
         key: PRNG key for the joint order.
+        allowed: optional bool (15, 3) mask (the safeguard), as ``greedy_joint_action_trace``.
 
     Returns:
         ``(code, values, q)`` as ``greedy_joint_action_in_order``.
     """
     order = jax.random.permutation(key, actions.NUM_JOINTS)
-    return greedy_from_params_in_order(module, params, obs, order)
+    return greedy_from_params_in_order(module, params, obs, order, allowed)
 
 
 def best_discrete_action(
-    q_of_onehot: QOfAction, num_actions: int
+    q_of_onehot: QOfAction, num_actions: int, allowed: jax.Array | None = None
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The exact argmax over ``num_actions`` ids, each scored as a one-hot (the high level's 6).
 
     Args:
         q_of_onehot: float32 (num_actions,) one-hot -> Q, shape (); vmappable.
         num_actions: how many ids (a Python int, static).
+        allowed: optional bool (num_actions,): the argmax runs over these ids only (the
+            safeguard's next-best safe action). Where none is allowed, over all.
 
     Returns:
         ``(action_id int32 (), onehot float32 (num_actions,), q float32 ())``; ties go to the
@@ -164,12 +180,20 @@ def best_discrete_action(
     onehots = jnp.eye(num_actions, dtype=jnp.float32)
     qs = jax.vmap(q_of_onehot)(onehots)
     chex.assert_shape(qs, (num_actions,))
-    action_id = jnp.argmax(qs).astype(jnp.int32)
+    scored = qs
+    if allowed is not None:
+        allowed = allowed | ~jnp.any(allowed)  # nothing allowed: fall back to all
+        scored = jnp.where(allowed, qs, -jnp.inf)
+    action_id = jnp.argmax(scored).astype(jnp.int32)
     return action_id, onehots[action_id], qs[action_id].astype(jnp.float32)
 
 
 def best_discrete_from_params(
-    module: QNetwork, params: chex.ArrayTree, obs: jax.Array, num_actions: int
+    module: QNetwork,
+    params: chex.ArrayTree,
+    obs: jax.Array,
+    num_actions: int,
+    allowed: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``best_discrete_action`` for a ``QNetwork`` whose action input is a one-hot.
 
@@ -178,9 +202,10 @@ def best_discrete_from_params(
         params: its variables.
         obs: float (D,), one state.
         num_actions: size of the one-hot.
+        allowed: optional bool (num_actions,), as ``best_discrete_action``.
 
     Returns:
         ``(action_id, onehot, q)`` as ``best_discrete_action``.
     """
     chex.assert_rank(obs, 1)
-    return best_discrete_action(_head_q(module, params, obs), num_actions)
+    return best_discrete_action(_head_q(module, params, obs), num_actions, allowed)
