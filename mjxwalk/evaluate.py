@@ -20,9 +20,12 @@ episode reward, how the trial ended) and a summary line; ``--json`` writes the s
 (``mjxwalk.render``). A missing run folder, no checkpoint, a damaged checkpoint or one that does
 not fit the config is a one-line error with exit code 2.
 
-Only the low-level phase exists so far; a run of another phase is refused in one line. The
-reward column is the learner's (the scaled sum, as in ``episodes.jsonl``), and no action is
-ever "dangerous" yet: that count belongs to the safeguard of the high-level phases.
+Every phase evaluates: high, mixed and low. The reward column is the learner's (the scaled sum,
+as in ``episodes.jsonl``). "Dangerous" counts the actions the safeguard judged dangerous
+(Sec. 3.3.2.7: the same leg twice in a row at the high and mixed levels; a walking joint moved
+further past its Eq. 15 threshold at the low level). Without ``--safe-mode`` they are executed;
+with it each is replaced by the best safe action by Q, as the paper's physical trials did
+(Sec. 4.2).
 """
 
 from __future__ import annotations
@@ -114,7 +117,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--safe-mode",
         action="store_true",
-        help="block dangerous actions with the safeguard (high-level phases; not yet written)",
+        help="replace dangerous actions by the best safe one (the safeguard; counted either way)",
     )
     return parser.parse_args(argv)
 
@@ -125,11 +128,6 @@ def check_args(args: argparse.Namespace) -> None:
     Raises:
         UserError: A flag combination that cannot work.
     """
-    if args.safe_mode:
-        raise UserError(
-            "--safe-mode is not implemented yet: the safeguard comes with the high-level phases"
-            " (the step-generator issue)"
-        )
     if args.video_trial >= args.episodes:
         raise UserError(
             f"--video-trial {args.video_trial} is out of range: there are {args.episodes} trials"
@@ -145,8 +143,7 @@ def load_config(run_dir: str | Path, backend: str):
     """The run's saved config, resolved for ``backend``.
 
     Raises:
-        UserError: The folder is missing or is not a run folder, or the run's phase cannot be
-            evaluated yet.
+        UserError: The folder is missing or is not a run folder.
         ConfigError: ``config.yaml`` is not a valid config.
     """
     from mjxwalk import config as config_lib
@@ -159,11 +156,6 @@ def load_config(run_dir: str | Path, backend: str):
     if not run.config_path.is_file():
         raise UserError(f"{root} is not a run folder: it has no config.yaml")
     cfg = config_lib.from_dict(rundir.saved_config(run))
-    if cfg.phase != "low_level":
-        raise UserError(
-            f"evaluating phase {cfg.phase!r} is not implemented yet (the step-generator issue);"
-            " only low_level runs can be evaluated so far"
-        )
     return config_lib.resolve(cfg, backend)
 
 
@@ -261,6 +253,7 @@ def make_rollout(trainer, num_trials: int, max_steps: int, every: int):
             "invalid": state.invalid,
             "total_return": state.info.total_return,
             "distance": state.info.distance,
+            "dangerous": state.info.dangerous,
         }
 
     def rollout(params, key, video_trial):
@@ -270,13 +263,16 @@ def make_rollout(trainer, num_trials: int, max_steps: int, every: int):
         trace = jnp.zeros((max_steps, frames, nq), start.data.qpos.dtype)
 
         def cond(carry):
-            t, _, outcome, _ = carry
+            t, _, outcome, _, _ = carry
             return (t < max_steps) & ~jnp.all(outcome["ended"])
 
         def body(carry):
-            t, state, outcome, trace = carry
-            action, _, _ = trainer.greedy(params, state.obs, jax.random.fold_in(act_key, t))
-            state, qpos = jax.vmap(lambda s, a: env.step_traced(s, a, every))(state, action)
+            t, state, outcome, trace, first_action = carry
+            key = jax.random.fold_in(act_key, t)
+            action, _, attempted = trainer.act(params, state, key, t, explore_on=False)
+            state, qpos = jax.vmap(lambda s, a, d: env.step_traced(s, a, every, d))(
+                state, action, attempted
+            )
             # A trial's outcome is frozen at its first end; after it the env plays its next
             # episode (auto-reset), which no row reports.
             frozen = outcome["ended"]
@@ -284,10 +280,12 @@ def make_rollout(trainer, num_trials: int, max_steps: int, every: int):
                 lambda old, new: jnp.where(frozen, old, new), outcome, outcome_of(state)
             )
             trace = trace.at[t].set(qpos[video_trial])
-            return t + 1, state, outcome, trace
+            first_action = jnp.where(t == 0, action, first_action)
+            return t + 1, state, outcome, trace, first_action
 
-        carry = (jnp.int32(0), start, outcome_of(start), trace)
-        iterations, _, outcome, trace = jax.lax.while_loop(cond, body, carry)
+        no_action = jnp.zeros(num_trials, trainer.space.dtype)
+        carry = (jnp.int32(0), start, outcome_of(start), trace, no_action)
+        iterations, _, outcome, trace, first_action = jax.lax.while_loop(cond, body, carry)
         return {
             **outcome,
             "goal": start.goal,
@@ -295,6 +293,7 @@ def make_rollout(trainer, num_trials: int, max_steps: int, every: int):
             "qpos0": start.data.qpos[video_trial],
             "trace": trace,
             "iterations": iterations,
+            "first_action": first_action,
         }
 
     return rollout
@@ -348,8 +347,7 @@ def trial_rows(out: dict, period: float) -> list[dict]:
             {
                 "trial": i,
                 "reached_goal": reached,
-                # the safeguard that counts these belongs to the high-level phases
-                "dangerous_attempts": 0,
+                "dangerous_attempts": int(out["dangerous"][i]),
                 "fell": fell,
                 "fall_time_s": actions * period if fell else None,
                 "actions": actions,
@@ -359,6 +357,9 @@ def trial_rows(out: dict, period: float) -> list[dict]:
                 "end": end,
                 "goal": [_number(v) for v in out["goal"][i]],
                 "start_distance": _number(out["start_distance"][i]),
+                # the action taken in the trial's first state (a uint32 code at the low level,
+                # an id at the others): the tests re-derive it from the checkpoint
+                "first_action": int(out["first_action"][i]),
             }
         )
     return rows
@@ -472,6 +473,8 @@ def evaluate(args: argparse.Namespace) -> int:
 
     backend = jax.default_backend()
     cfg = load_config(args.run_dir, backend)
+    if args.safe_mode:
+        cfg = dataclasses.replace(cfg, steps=dataclasses.replace(cfg.steps, safe_mode=True))
     run = rundir.RunDir(Path(args.run_dir))
     if args.plots:
         for path in (run.metrics_path, run.episodes_path):
@@ -497,11 +500,11 @@ def _evaluate(args: argparse.Namespace, cfg, run, video: _Video | None) -> int:
     enable_compilation_cache()
     policy = load_policy(run.root, cfg, args.step)
     env = policy.trainer.env
-    max_steps = eval_steps(args.max_seconds, cfg.env.episode_seconds, env.period)
+    max_steps = eval_steps(args.max_seconds, env.max_steps * env.period, env.period)
     every = render.frame_interval(env.substeps, env.dt)
     print(
         f"mjxwalk.evaluate: run {run.root}, checkpoint {policy.step} ({policy.updates} updates),"
-        f" phase {cfg.phase}, greedy policy"
+        f" phase {cfg.phase}, greedy policy" + (", safe mode" if args.safe_mode else "")
     )
     print(
         f"{args.episodes} trials on {jax.devices()[0].platform}, seed {args.seed}, up to"
@@ -526,7 +529,7 @@ def _evaluate(args: argparse.Namespace, cfg, run, video: _Video | None) -> int:
         "episodes": args.episodes,
         "max_seconds": max_steps * env.period,
         "period_s": env.period,
-        "safe_mode": False,
+        "safe_mode": bool(args.safe_mode),
         "trials": rows,
         "summary": summary,
         "plots": None,

@@ -99,11 +99,6 @@ def load_config(args: argparse.Namespace, backend: str):
     if not args.config:
         raise UserError("--config is required (e.g. --config configs/low_level.yaml)")
     cfg = config_lib.resolve(config_lib.load(config_path(args.config), args.overrides), backend)
-    if cfg.phase != "low_level":
-        raise UserError(
-            f"phase {cfg.phase!r} is not implemented yet (the step-generator issue);"
-            " only low_level trains so far"
-        )
     root = args.run_dir or rundir.default_run_dir(cfg.phase, cfg.seed)
     return cfg, rundir.prepare(
         root, resume=False, overwrite=args.overwrite, config_dict=config_lib.to_dict(cfg)

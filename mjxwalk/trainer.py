@@ -28,10 +28,10 @@ import numpy as np
 import optax
 from flax import struct
 
-from mjxwalk.agent import explore, loss, replay, select
+from mjxwalk.agent import anneal, explore, loss, replay, select
 from mjxwalk.agent.network import QNetwork
 from mjxwalk.config import Config
-from mjxwalk.env import actions, observe, reward
+from mjxwalk.env import actions, macro, observe
 from mjxwalk.env.low_level import EnvState, LowLevelEnv
 
 
@@ -99,6 +99,7 @@ class ActionSpace:
     random: Callable  # key -> action
     values: Callable  # action -> the network's action input
     index: Callable | None  # action -> int32 in [0, num_actions), for the coverage map
+    dtype: type = jnp.uint32  # of an action in the replay memory
 
 
 def base3_index(code: jax.Array) -> jax.Array:
@@ -120,6 +121,23 @@ LOW_LEVEL_ACTIONS = ActionSpace(
 )
 
 
+def _best_step_action(module, params, obs, key, allowed=None):
+    del key  # the exact argmax needs no randomness
+    return select.best_discrete_from_params(module, params, obs, macro.NUM_ACTIONS, allowed)
+
+
+#: The high and mixed levels' six ids, one-hot to the network, scored exactly (Sec. 3.4.1).
+STEP_ACTIONS = ActionSpace(
+    num_values=macro.NUM_ACTIONS,
+    num_actions=macro.NUM_ACTIONS,
+    greedy=_best_step_action,
+    random=lambda key: jax.random.randint(key, (), 0, macro.NUM_ACTIONS, jnp.int32),
+    values=lambda a: jax.nn.one_hot(a, macro.NUM_ACTIONS, dtype=jnp.float32),
+    index=lambda a: jnp.asarray(a, jnp.int32),
+    dtype=jnp.int32,
+)
+
+
 @struct.dataclass
 class ChunkSums:
     """Per-chunk sums on the device; the host divides (``Trainer.summarise``)."""
@@ -132,6 +150,7 @@ class ChunkSums:
     transitions: jax.Array  # valid ones
     invalid: jax.Array
     invalid_action_fields: jax.Array
+    dangerous: jax.Array  # actions the safeguard judged dangerous (replaced under safe mode)
     explored: jax.Array
     reward: jax.Array
     terms: dict
@@ -153,34 +172,48 @@ class EpisodeSample:
     total_return: jax.Array
     distance: jax.Array
     truncated: jax.Array
+    dangerous: jax.Array
+
+
+def make_env(cfg: Config, mj_model=None, mjx_model=None):
+    """The env of the config's phase: ``LowLevelEnv`` or ``StepLevelEnv`` (high, mixed)."""
+    if cfg.phase == "low_level":
+        return LowLevelEnv(cfg, mj_model, mjx_model)
+    from mjxwalk.env.step_level import StepLevelEnv
+
+    return StepLevelEnv(cfg, mj_model, mjx_model)
 
 
 class Trainer:
     """The pure functions of one training config (see the module docstring)."""
 
-    def __init__(self, cfg: Config, env: LowLevelEnv | None = None):
+    def __init__(self, cfg: Config, env=None):
         if cfg.env.num_envs == "auto":
             raise ValueError("resolve the config (mjxwalk.config.resolve) before make_train")
-        if cfg.phase != "low_level":
-            from mjxwalk.cli import UserError
-
-            raise UserError(
-                f"phase {cfg.phase!r} is not implemented yet (the step-generator issue);"
-                " use phase: low_level"
-            )
         self.cfg = cfg
-        self.env = env if env is not None else LowLevelEnv(cfg)
-        self.space = LOW_LEVEL_ACTIONS
+        self.env = env if env is not None else make_env(cfg)
+        low = cfg.phase == "low_level"
+        self.space = LOW_LEVEL_ACTIONS if low else STEP_ACTIONS
         self.num_envs = int(cfg.env.num_envs)
         self.network = QNetwork(hidden=tuple(cfg.agent.hidden), activation=cfg.agent.activation)
-        self.obs_scale = jnp.asarray(
-            observe.low_level_scale(self.env.atlas.effort_limit, cfg.env.history)
-        )
+        self.obs_scale = jnp.asarray(self.env.observation_scale())
+        self.metric_names = tuple(self.env.reward_metrics)
+        self.safe_mode = cfg.steps.safe_mode
         self.optimizer = self._optimizer()
-        t = cfg.train
-        self.explorer = explore.make_epsilon_greedy(
-            t.epsilon_start, t.epsilon_end, t.epsilon_decay_updates, self.space.random
-        )
+        t, st = cfg.train, cfg.steps
+        if st.explorer == "annealing" and not low:
+            self.explorer = anneal.make_annealing(
+                st.anneal_iterations,
+                st.anneal_temperature_start,
+                st.anneal_temperature_end,
+                st.anneal_decay_updates,
+                self.env.gait.step_length,
+                self.env.gait.turn_angle,
+            )
+        else:
+            self.explorer = explore.make_epsilon_greedy(
+                t.epsilon_start, t.epsilon_end, t.epsilon_decay_updates, self.space.random
+            )
         self.updates_per_chunk_max = t.iterations_per_chunk * (
             self.num_envs if t.mode == "paper" else t.updates_per_iteration
         )
@@ -199,7 +232,7 @@ class Trainer:
         params = self.network.init(net_key, dummy_obs, jnp.zeros(self.space.num_values))
         example = Transition(
             obs=dummy_obs,
-            action=jnp.uint32(0),
+            action=jnp.zeros((), self.space.dtype),
             reward=jnp.float32(0),
             next_obs=dummy_obs,
             terminal=jnp.bool_(False),
@@ -236,12 +269,44 @@ class Trainer:
         """The raw state, scaled to O(1) and clipped (``observe.low_level_scale``)."""
         return jnp.clip(obs * self.obs_scale, -observe.OBS_CLIP, observe.OBS_CLIP)
 
-    def greedy(self, params, obs: jax.Array, key: jax.Array):
-        """The greedy action and its Q for a batch of raw observations (one key each)."""
+    def greedy(self, params, obs: jax.Array, key: jax.Array, allowed: jax.Array | None = None):
+        """The greedy action and its Q for a batch of raw observations (one key each); with a
+        batch of ``allowed`` masks (the safeguard's), the best allowed action."""
         keys = jax.random.split(key, obs.shape[0])
-        return jax.vmap(self.space.greedy, in_axes=(None, None, 0, 0))(
-            self.network, params, self.network_input(obs), keys
+        if allowed is None:
+            return jax.vmap(self.space.greedy, in_axes=(None, None, 0, 0))(
+                self.network, params, self.network_input(obs), keys
+            )
+        return jax.vmap(self.space.greedy, in_axes=(None, None, 0, 0, 0))(
+            self.network, params, self.network_input(obs), keys, allowed
         )
+
+    def act(self, params, env_state, key: jax.Array, updates: jax.Array, explore_on: bool = True):
+        """Actions for a batch of envs: greedy, then the explorer, then the safeguard.
+
+        Returns ``(action, explored, attempted_dangerous)``. The safeguard judges the action the
+        greedy selection and the explorer settled on; with ``steps.safe_mode`` a dangerous one
+        is replaced by the best safe action by Q (Sec. 3.3.2.7, 4.2). Either way the attempt is
+        returned, so that the env counts it.
+        """
+        act_key, explore_key = jax.random.split(key)
+        action, _, _ = self.greedy(params, env_state.obs, act_key)
+        explored = jnp.zeros(self.num_envs_of(env_state), bool)
+        if explore_on:
+            explore_keys = jax.random.split(explore_key, explored.shape[0])
+            action, explored = jax.vmap(self.explorer, in_axes=(0, 0, None, 0))(
+                explore_keys, action, updates, env_state
+            )
+        attempted = jax.vmap(self.env.dangerous)(env_state, action)
+        if self.safe_mode:
+            allowed = jax.vmap(self.env.allowed)(env_state)
+            safe, _, _ = self.greedy(params, env_state.obs, act_key, allowed)
+            action = jnp.where(attempted, safe, action)
+        return action, explored, attempted
+
+    @staticmethod
+    def num_envs_of(env_state) -> int:
+        return env_state.obs.shape[0]
 
     def update_step(self, params, opt_state, target_params, batch: Transition, key: jax.Array):
         """One TD update on a minibatch (Eq. 5-7). Returns the new params and optimiser state
@@ -332,13 +397,9 @@ class Trainer:
 
     def _iteration(self, carry, _):
         ts, sums, sample = carry
-        key, act_key, explore_key, learn_key, sample_key = jax.random.split(ts.key, 5)
-        greedy_action, _, _ = self.greedy(ts.acting_params, ts.env.obs, act_key)
-        explore_keys = jax.random.split(explore_key, self.num_envs)
-        action, explored = jax.vmap(self.explorer, in_axes=(0, 0, None))(
-            explore_keys, greedy_action, ts.updates
-        )
-        env = jax.vmap(self.env.step)(ts.env, action)
+        key, act_key, learn_key, sample_key = jax.random.split(ts.key, 4)
+        action, explored, attempted = self.act(ts.acting_params, ts.env, act_key, ts.updates)
+        env = jax.vmap(self.env.step)(ts.env, action, attempted)
         fresh = make_transition(ts.env, action, env)
         valid = ~env.invalid
         rb = replay.add(ts.replay, fresh, valid) if self.cfg.train.mode == "replay" else ts.replay
@@ -367,7 +428,8 @@ class Trainer:
             transitions=sums.transitions + jnp.sum(valid, dtype=jnp.int32),
             invalid=sums.invalid + jnp.sum(env.invalid, dtype=jnp.int32),
             invalid_action_fields=sums.invalid_action_fields
-            + jnp.sum(env.metrics["invalid_action_fields"]),
+            + jnp.sum(env.metrics.get("invalid_action_fields", jnp.int32(0))),
+            dangerous=sums.dangerous + jnp.sum(attempted, dtype=jnp.int32),
             explored=sums.explored + jnp.sum(explored, dtype=jnp.int32),
             reward=sums.reward + jnp.sum(v * env.reward),
             terms={k: sums.terms[k] + jnp.sum(v * env.metrics[k]) for k in sums.terms},
@@ -393,13 +455,14 @@ class Trainer:
             total_return=jnp.concatenate([sample.total_return, info.total_return]),
             distance=jnp.concatenate([sample.distance, info.distance]),
             truncated=jnp.concatenate([sample.truncated, env.truncated]),
+            dangerous=jnp.concatenate([sample.dangerous, info.dangerous]),
         )
         _, keep = jax.lax.top_k(pool.priority, sample.priority.shape[0])
         return jax.tree.map(lambda x: x[keep], pool)
 
     def empty_sums(self) -> ChunkSums:
         zi, zf = jnp.int32(0), jnp.float32(0)
-        terms = {f"reward/{k}": zf for k in (*reward.TERMS, "fall")}
+        terms = {name: zf for name in self.metric_names}
         return ChunkSums(
             updates=zi,
             skipped=zi,
@@ -409,6 +472,7 @@ class Trainer:
             transitions=zi,
             invalid=zi,
             invalid_action_fields=zi,
+            dangerous=zi,
             explored=zi,
             reward=zf,
             terms=terms,
@@ -429,6 +493,7 @@ class Trainer:
             total_return=jnp.zeros(c, jnp.float32),
             distance=jnp.zeros(c, jnp.float32),
             truncated=jnp.zeros(c, bool),
+            dangerous=jnp.zeros(c, jnp.int32),
         )
 
     def chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
@@ -466,6 +531,7 @@ class Trainer:
             "explored_fraction": ratio(s.explored, s.transitions + s.invalid),
             "invalid_transitions": int(s.invalid),
             "invalid_action_fields": int(s.invalid_action_fields),
+            "dangerous_attempts": int(s.dangerous),
             "action_coverage": float(out["coverage"]),
         }
         for name, value in s.terms.items():
@@ -486,8 +552,7 @@ class Trainer:
                     "truncated": bool(e.truncated[i]),
                     "return": float(e.total_return[i]),
                     "final_distance": float(e.distance[i]),
-                    # the safeguard (step-generator issue) is not in the low-level phase yet
-                    "dangerous_attempts": 0,
+                    "dangerous_attempts": int(e.dangerous[i]),
                 }
             )
         return rows

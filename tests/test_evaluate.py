@@ -110,6 +110,31 @@ def evaluated(runs, tmp_path_factory):
 # --- the CLI on the tiny run -------------------------------------------------------------------
 
 
+def test_faithful_restore_the_cli_acts_as_the_builder_with_the_trained_parameters(
+    evaluated, runs, low_env
+):
+    """The first action of every trial, as the CLI took it, equals the greedy builder's with the
+    checkpoint's parameters on the same start states and keys (the rollout's own recipe)."""
+    from mjxwalk import trainer as trainer_lib
+    from mjxwalk.checkpoint import Checkpoints
+
+    cfg = low_env.env.config
+    trainer = trainer_lib.make_train(cfg, low_env.env)
+    abstract = jax.eval_shape(trainer.init, jax.random.PRNGKey(cfg.seed))
+    with Checkpoints(runs["a"] / "checkpoints", read_only=True) as ckpts:
+        params = trainer_lib.restore_state(ckpts, abstract, trainer, cfg, refill=False).params
+    reset_key, act_key = jax.random.split(jax.random.PRNGKey(0))  # --seed 0
+    start = low_env.reset(jax.random.split(reset_key, EPISODES))
+    key0 = jax.random.fold_in(act_key, 0)
+    act = jax.jit(lambda p, s: trainer.act(p, s, key0, jnp.int32(0), explore_on=False)[0])
+    taken = [t["first_action"] for t in evaluated["report"]["trials"]]
+    assert taken == np.asarray(act(params, start)).tolist()
+    # Freshly initialised parameters act otherwise, so the comparison can tell a restore apart.
+    obs0 = jnp.zeros(low_env.env.observation_size)
+    fresh = trainer.network.init(jax.random.PRNGKey(123), obs0, jnp.zeros(15))
+    assert taken != np.asarray(act(fresh, start)).tolist()
+
+
 def test_table_summary_and_json_agree(evaluated):
     stdout, report = evaluated["result"].stdout, evaluated["report"]
     assert evaluated["result"].stderr.strip() == ""
@@ -139,7 +164,8 @@ def test_table_summary_and_json_agree(evaluated):
             t["end"],
         ]
         assert 1 <= t["actions"] <= 6
-        assert t["dangerous_attempts"] == 0  # no safeguard in the low-level phase
+        # the low level's safeguard counts moves past an Eq. 15 threshold; each action is one
+        assert 0 <= t["dangerous_attempts"] <= t["actions"]
         assert np.isfinite(t["return"]) and t["final_distance"] > 0
         # a fresh goal on the 20 m square around the start (near the origin), >= 1 m away
         assert all(abs(v) <= 10.5 for v in t["goal"]) and t["start_distance"] >= 1.0
@@ -261,16 +287,17 @@ def test_config_that_no_longer_fits_the_checkpoint(run_copy):
     assert "cannot be restored" in message and "in it but" in message
 
 
-def test_other_phases_are_not_implemented_yet(run_copy):
+def test_a_config_edited_to_another_phase_does_not_fit_the_checkpoint(run_copy):
+    # the high level's state and one-hot actions give the network other input widths
     _edit_config(run_copy, phase="high_level")
     result = evaluate_cli("--run-dir", str(run_copy), *TRIAL_ARGS)
-    assert_one_line_error(result, "evaluating phase 'high_level' is not implemented yet")
+    message = assert_one_line_error(result, "checkpoint 8 in")
+    assert "cannot be restored" in message
 
 
 @pytest.mark.parametrize(
     ("extra", "starts"),
     [
-        (("--safe-mode",), "--safe-mode is not implemented yet"),
         (("--video-trial", "4"), "--video-trial 4 is out of range"),
         (("--max-seconds", "0"), "argument --max-seconds: must be a positive number"),
     ],

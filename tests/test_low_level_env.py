@@ -130,7 +130,7 @@ def test_stands_for_sixty_seconds_on_keep(low_env, standing, start):
     # vertices (feet exactly parallel) to eight (the jitter tilts the inner corners off the hull's
     # edges)
     np.testing.assert_array_equal(obs_part(state.obs, "foot_contact"), 1.0)
-    features = jax.vmap(low_env.env._measure)(state.data, state.goal)
+    features = jax.vmap(low_env.env.measure)(state.data, state.goal)
     assert np.asarray(features.corner_contact).all()
     vertices = obs_part(state.obs, "support_mask").sum(-1)
     assert ((vertices >= 6) & (vertices <= 8)).all(), vertices
@@ -141,7 +141,7 @@ def test_stands_for_sixty_seconds_on_keep(low_env, standing, start):
 def test_standing_feet_carry_the_weight(low_env, standing, mj_model):
     state = standing[0]
     weight = float(mj_model.body_subtreemass[0]) * 9.81
-    force = np.asarray(jax.vmap(low_env.env._measure)(state.data, state.goal).foot_force)
+    force = np.asarray(jax.vmap(low_env.env.measure)(state.data, state.goal).foot_force)
     np.testing.assert_allclose(force.sum(-1), weight, rtol=0.02)
     # the centre of pressure lies between the feet
     cop = obs_part(state.obs, "cop")
@@ -300,3 +300,33 @@ def test_vmapped_step_equals_a_loop_of_unbatched_steps(low_env, start):
             assert not np.allclose(batched.final_obs[0], batched.obs[0])
             assert float(obs_part(batched.final_obs[0], "goal_distance")[0]) < 0.5
     print("batched vs unbatched divergence:", {k: f"{v:.1e}" for k, v in DIVERGENCE.items()})
+
+
+def test_safeguard_bars_moves_further_past_the_eq15_thresholds(low_env):
+    env, t = low_env.env, low_env.env.tables
+    state = low_env.reset1(jax.random.PRNGKey(0))
+    j = 3  # a walking joint, put at its upper limit
+    qpos = state.data.qpos.at[t.walking_qpos_adr[j]].set(t.walking_range[j, 1])
+    state = state.replace(data=state.data.replace(qpos=qpos))
+    angles = np.asarray(qpos)[t.walking_qpos_adr]
+    span = t.walking_range[:, 1] - t.walking_range[:, 0]
+    margin = env.config.reward.angle_margin
+    expected = np.stack(
+        [
+            np.ones(15, bool),
+            angles <= t.walking_range[:, 1] - margin * span,
+            angles >= t.walking_range[:, 0] + margin * span,
+        ],
+        axis=-1,
+    )
+    assert expected[j].tolist() == [True, False, True]
+    np.testing.assert_array_equal(env.allowed(state), expected)
+
+    def code(direction):
+        values = np.zeros(15, np.float32)
+        values[j] = direction
+        return actions.encode(jnp.asarray(values))
+
+    assert bool(env.dangerous(state, code(1.0)))  # further past the upper threshold
+    assert not bool(env.dangerous(state, code(-1.0)))  # back towards the middle
+    assert not bool(env.dangerous(state, code(0.0)))

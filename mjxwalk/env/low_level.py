@@ -49,6 +49,7 @@ class EpisodeInfo:
     fell: jax.Array  # bool
     reached_goal: jax.Array  # bool
     distance: jax.Array  # float32, m to the goal at the end of the step
+    dangerous: jax.Array  # int32, dangerous actions attempted (the safeguard's count)
 
 
 @struct.dataclass
@@ -69,6 +70,7 @@ class EnvState:
     history: jax.Array  # (history, 15) float32 past actions in {-1, 0, 1}, newest first
     prev_directions: jax.Array  # (15,) float32 the previous action (for Eq. 13)
     episode_return: jax.Array  # () float32 so far
+    dangerous: jax.Array  # () int32 dangerous actions attempted in this episode
     info: EpisodeInfo  # of the transition just taken
     metrics: dict[str, jax.Array]  # reward/<term> (unscaled) and counters, of the last step
     key: jax.Array
@@ -125,6 +127,7 @@ class LowLevelEnv:
         self.period = self.substeps * self.dt
         self.max_steps = math.ceil(env.episode_seconds / self.period - 1e-9)
         self.observation_size = observe.low_level_size(env.history)
+        self.reward_metrics = (*(f"reward/{k}" for k in reward.TERMS), "reward/fall")
         ctrl = np.zeros(mj_model.nu, np.float32)
         ctrl[atlas.actuator_ids] = atlas.stand_ctrl
         self.tables = Tables(
@@ -142,7 +145,7 @@ class LowLevelEnv:
 
     # --- pieces -------------------------------------------------------------------------------
 
-    def _measure(self, data: mjx.Data, goal: jax.Array) -> observe.Features:
+    def measure(self, data: mjx.Data, goal: jax.Array) -> observe.Features:
         env = self.config.env
         return observe.measure(
             self.sensors,
@@ -246,6 +249,33 @@ class LowLevelEnv:
             cfg=self.config.reward,
         )
 
+    def observation_scale(self) -> np.ndarray:
+        """The per-entry scale to O(1) of the state vector (``observe.low_level_scale``)."""
+        return observe.low_level_scale(self.atlas.effort_limit, self.config.env.history)
+
+    # --- the safeguard (Sec. 3.3.2.7) ------------------------------------------------------------
+
+    def allowed(self, state: EnvState) -> jax.Array:
+        """bool (15, 3): keep / increase / decrease per walking joint that the safeguard allows.
+
+        A joint already past an Eq. 15 threshold (``reward.angle_margin`` of its range in from a
+        limit) may not move further towards that limit; keep is always allowed.
+        """
+        t = self.tables
+        angles = state.data.qpos[t.walking_qpos_adr]
+        lower, upper, _ = reward.angle_thresholds(
+            jnp.asarray(t.walking_range), self.config.reward.angle_margin
+        )
+        ones = jnp.ones_like(angles, dtype=bool)
+        return jnp.stack([ones, angles <= upper, angles >= lower], axis=-1)
+
+    def dangerous(self, state: EnvState, action: jax.Array) -> jax.Array:
+        """Whether ``action`` moves any walking joint further past its Eq. 15 threshold."""
+        fields = actions.fields(action)
+        choice = jnp.where(fields == actions.INVALID, 0, fields).astype(jnp.int32)
+        barred = ~jnp.take_along_axis(self.allowed(state), choice[:, None], axis=1)[:, 0]
+        return jnp.any(barred)
+
     # --- the API ------------------------------------------------------------------------------
 
     def reset(self, key: jax.Array) -> EnvState:
@@ -264,7 +294,7 @@ class LowLevelEnv:
         )
         start_xy = data.xpos[self.atlas.pelvis_body, :2]
         goal = self.sample_goal(goal_key, start_xy)
-        features = self._measure(data, goal)
+        features = self.measure(data, goal)
         history = jnp.zeros((h, actions.NUM_JOINTS), jnp.float32)
         obs = observe.low_level_observation(features, history)
         zero_f, zero_i, false = jnp.float32(0), jnp.int32(0), jnp.bool_(False)
@@ -285,23 +315,40 @@ class LowLevelEnv:
             history=history,
             prev_directions=zero_dirs,
             episode_return=zero_f,
+            dangerous=zero_i,
             info=EpisodeInfo(
                 steps=zero_i,
                 total_return=zero_f,
                 fell=false,
                 reached_goal=false,
                 distance=features.goal_distance,
+                dangerous=zero_i,
             ),
-            metrics={**terms, "reward/fall": zero_f, "invalid_action_fields": zero_i},
+            metrics={
+                **terms,
+                "reward/fall": zero_f,
+                "invalid_action_fields": zero_i,
+                "dangerous_attempts": zero_i,
+            },
             key=key,
         )
 
-    def step(self, state: EnvState, action: jax.Array) -> EnvState:
-        """One command period under ``action`` (a uint32 code, see ``mjxwalk.env.actions``)."""
-        return self._step(state, action, None)[0]
+    def step(
+        self, state: EnvState, action: jax.Array, attempted_dangerous: jax.Array | None = None
+    ) -> EnvState:
+        """One command period under ``action`` (a uint32 code, see ``mjxwalk.env.actions``).
+
+        ``attempted_dangerous``: whether the action the selector first wanted was dangerous (with
+        the safeguard on, ``action`` is then its safe replacement); None judges ``action``.
+        """
+        return self._step(state, action, None, attempted_dangerous)[0]
 
     def step_traced(
-        self, state: EnvState, action: jax.Array, every: int
+        self,
+        state: EnvState,
+        action: jax.Array,
+        every: int,
+        attempted_dangerous: jax.Array | None = None,
     ) -> tuple[EnvState, jax.Array]:
         """``step``, and the robot's ``qpos`` during it, for playback (``mjxwalk.render``).
 
@@ -310,6 +357,7 @@ class LowLevelEnv:
             action: As for ``step``.
             every: Record ``qpos`` after every ``every``-th physics sub-step; a divisor of
                 ``substeps`` (a Python int: it fixes the trace's shape).
+            attempted_dangerous: As for ``step``.
 
         Returns:
             ``(state, trace)``: the state ``step`` returns, and float (substeps // every, nq), the
@@ -323,18 +371,20 @@ class LowLevelEnv:
         every = operator.index(every)  # a static int: it sets the trace's shape
         if not 1 <= every <= self.substeps or self.substeps % every:
             raise ValueError(f"every must divide the {self.substeps} sub-steps, got {every!r}")
-        return self._step(state, action, every)
+        return self._step(state, action, every, attempted_dangerous)
 
-    def _step(self, state: EnvState, action: jax.Array, every: int | None):
+    def _step(self, state: EnvState, action: jax.Array, every: int | None, attempted=None):
         """``step`` and ``step_traced`` in one body, so the two cannot drift apart."""
         env, cfg = self.config.env, self.config.reward
+        attempted_dangerous = self.dangerous(state, action) if attempted is None else attempted
+        dangerous = state.dangerous + jnp.asarray(attempted_dangerous, jnp.int32)
         directions = actions.decode(action)
         data = state.data.replace(ctrl=self.command(state.data, directions))
         data, trace = self._physics(data, every)
 
         steps = state.steps + 1
         time_s = steps.astype(jnp.float32) * self.period
-        features = self._measure(data, state.goal)
+        features = self.measure(data, state.goal)
         history = jnp.concatenate([directions[None], state.history[:-1]], axis=0)
         obs = observe.low_level_observation(features, history)
         finite = (
@@ -370,17 +420,20 @@ class LowLevelEnv:
             history=history,
             prev_directions=directions,
             episode_return=episode_return,
+            dangerous=dangerous,
             info=EpisodeInfo(
                 steps=steps,
                 total_return=episode_return,
                 fell=fell,
                 reached_goal=reached,
                 distance=jnp.where(finite, features.goal_distance, 0.0),
+                dangerous=dangerous,
             ),
             metrics={
                 **{f"reward/{k}": jnp.where(finite, v, 0.0) for k, v in terms.items()},
                 "reward/fall": fell.astype(jnp.float32),
                 "invalid_action_fields": actions.invalid_fields(action),
+                "dangerous_attempts": jnp.asarray(attempted_dangerous, jnp.int32),
             },
             key=key,
         )
