@@ -36,13 +36,26 @@ class Checkpoints:
     def __init__(self, directory: str | Path, keep: int = 3, *, read_only: bool = False):
         if keep < 1:
             raise ValueError(f"keep must be >= 1, got {keep}")
+        multiprocessing = ocp.options.MultiprocessingOptions()
+        if jax.process_count() > 1:
+            # In a multi-host run each process has a manager of its own: process 0 alone saves
+            # (the state gathered to it, mjxwalk.trainer.save_state), and every process restores
+            # its own shards; no manager waits on another process.
+            me = jax.process_index()
+            multiprocessing = ocp.options.MultiprocessingOptions(
+                primary_host=me, active_processes={me}
+            )
+            read_only = read_only or me != 0
         # Orbax resolves paths itself; an absolute one keeps messages unambiguous.
         self.directory = Path(directory).absolute()
         self.read_only = read_only
         if read_only and not self.directory.is_dir():
             raise UserError(f"no checkpoints in {self.directory} (no such folder)")
         options = ocp.CheckpointManagerOptions(
-            max_to_keep=None if read_only else keep, create=not read_only, read_only=read_only
+            max_to_keep=None if read_only else keep,
+            create=not read_only,
+            read_only=read_only,
+            multiprocessing_options=multiprocessing,
         )
         # The handler is named so that a fresh manager can read a step's metadata (shapes,
         # dtypes) before restoring; without it orbax only learns the item type from the save.

@@ -233,6 +233,15 @@ class TrainConfig:
     # a resumed run then starts every env on a fresh episode.
     save_env_state: bool = True
     episodes_per_chunk: int = 1000  # cap on episodes.jsonl lines per chunk (a uniform sample)
+    # Devices the trainer spreads over (a "data" mesh axis): "auto" for every device JAX sees (all
+    # local ones, or all of every host's after jax.distributed.initialize), or a count. The env
+    # batch, the replay memory and minibatch are split over them; num_envs, minibatch and
+    # replay_capacity must divide by the count. Results do not depend on it (mjxwalk.parallel).
+    devices: int | str = "auto"
+    # Env groups of the replay memory, each with its own ring (mjxwalk.agent.replay.GroupedReplay):
+    # "auto" for gcd(num_envs, minibatch, replay_capacity), or a count dividing all three. The
+    # device count must divide it. 1 is the single ring of before sharding.
+    replay_groups: int | str = "auto"
 
     def validate(self, where: str) -> None:
         for name in (
@@ -261,6 +270,17 @@ class TrainConfig:
             )
         _check_range(where, "epsilon_start", self.epsilon_start, 0.0, 1.0)
         _check_range(where, "epsilon_end", self.epsilon_end, 0.0, 1.0)
+        for name in ("devices", "replay_groups"):
+            value = getattr(self, name)
+            if value != "auto" and (isinstance(value, str) or value < 1):
+                raise ConfigError(f"{where}.{name} must be >= 1 or 'auto', got {value!r}")
+        if self.replay_groups != "auto" and self.mode == "replay":
+            for name in ("minibatch", "replay_capacity"):
+                if getattr(self, name) % self.replay_groups:
+                    raise ConfigError(
+                        f"{where}.replay_groups ({self.replay_groups}) must divide"
+                        f" {where}.{name} ({getattr(self, name)})"
+                    )
 
 
 @dataclasses.dataclass(frozen=True)

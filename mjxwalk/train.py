@@ -12,6 +12,11 @@ Run folder (``--run-dir``, default ``runs/<phase>-s<seed>-<time>``)::
     episodes.jsonl    one line per finished episode (a uniform sample, capped per chunk)
     tb/               TensorBoard event files
     checkpoints/      orbax checkpoints, one per saved update count
+
+The trainer spreads over every device JAX sees (``train.devices``, ``mjxwalk.parallel``). For a
+multi-host run, start one process per host with ``--coordinator HOST:PORT --num-processes N
+--process-id I`` (or ``$MJXWALK_COORDINATOR``, ``$MJXWALK_NUM_PROCESSES``,
+``$MJXWALK_PROCESS_ID``) and the same ``--run-dir``; only process 0 writes the run folder.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from mjxwalk.cli import UserError, add_override_flag, run_main
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 #: Keys that may differ between a run's saved config and the one given with --resume.
-RESUMABLE_CHANGES = ("train.total_updates",)
+RESUMABLE_CHANGES = ("train.total_updates", "train.devices")
 #: Chunks in a row whose every update was skipped as non-finite before the run gives up.
 STALLED_CHUNKS = 10
 
@@ -45,6 +50,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         action="store_true",
         help="start afresh in an existing --run-dir (the old one is renamed, never deleted)",
     )
+    from mjxwalk import parallel
+
+    parallel.add_distributed_flags(parser)
     return parser.parse_args(argv)
 
 
@@ -62,8 +70,17 @@ def config_path(name: str) -> Path:
 def load_config(args: argparse.Namespace, backend: str):
     """The resolved config and the run folder, with every check done before anything is
     written."""
-    from mjxwalk import rundir
+    from mjxwalk import parallel, rundir
 
+    if not parallel.is_writer():
+        # another process of a multi-host run: the same config, and no writes
+        if not args.run_dir:
+            raise UserError("a multi-host run needs --run-dir (the same on every process)")
+        if args.resume:
+            cfg = config_lib.from_dict(rundir.saved_config(args.run_dir), args.overrides)
+        else:
+            cfg = config_lib.load(config_path(args.config), args.overrides)
+        return config_lib.resolve(cfg, backend), rundir.RunDir(Path(args.run_dir))
     if args.resume:
         if not args.run_dir:
             raise UserError("--resume needs --run-dir, the run folder to continue")
@@ -93,52 +110,100 @@ def load_config(args: argparse.Namespace, backend: str):
                 )
             cfg = given
         cfg = config_lib.resolve(cfg, backend)
+        parallel.check_divisible(cfg, parallel.device_count(cfg))
         return cfg, rundir.prepare(
             args.run_dir, resume=True, overwrite=False, config_dict=config_lib.to_dict(cfg)
         )
     if not args.config:
         raise UserError("--config is required (e.g. --config configs/low_level.yaml)")
+    import jax
+
+    if jax.process_count() > 1 and not args.run_dir:
+        raise UserError("a multi-host run needs --run-dir (the same on every process)")
     cfg = config_lib.resolve(config_lib.load(config_path(args.config), args.overrides), backend)
+    parallel.check_divisible(cfg, parallel.device_count(cfg))
     root = args.run_dir or rundir.default_run_dir(cfg.phase, cfg.seed)
     return cfg, rundir.prepare(
         root, resume=False, overwrite=args.overwrite, config_dict=config_lib.to_dict(cfg)
     )
 
 
-def train(cfg, run, resume: bool) -> int:
+class _Nowhere:
+    """The writers and progress display of a process that writes nothing (multi-host, not 0)."""
+
+    def __getattr__(self, name):
+        return lambda *args, **kwargs: None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        return None
+
+
+def _stop_agreed(stop) -> bool:
+    """Whether to stop: this process's signal, or in a multi-host run process 0's, so that every
+    process leaves the loop after the same chunk."""
     import jax
 
-    from mjxwalk import checkpoint, metrics_log, trainer
+    if jax.process_count() == 1:
+        return stop.requested
+    import numpy as np
+    from jax.experimental import multihost_utils
+
+    return bool(multihost_utils.broadcast_one_to_all(np.asarray(stop.requested)))
+
+
+def train(cfg, run, resume: bool, make_env=None) -> int:
+    """The host loop. ``make_env(cfg)`` builds the env (the phase's own when None; the tests
+    pass a toy env)."""
+    import jax
+
+    from mjxwalk import checkpoint, metrics_log, parallel, trainer
     from mjxwalk.jax_setup import enable_compilation_cache
 
     enable_compilation_cache()
     t = cfg.train
-    print(
-        f"mjxwalk.train: phase {cfg.phase}, {cfg.env.num_envs} envs on"
-        f" {jax.devices()[0].platform} ({jax.devices()[0].device_kind}), run folder {run.root}"
+    writer = parallel.is_writer()
+    say = print if writer else (lambda *a, **k: None)
+    mesh = parallel.make_mesh(cfg)
+    hosts = f" on {jax.process_count()} hosts" if jax.process_count() > 1 else ""
+    say(
+        f"mjxwalk.train: phase {cfg.phase}, {cfg.env.num_envs} envs on {mesh.size}"
+        f" {jax.devices()[0].platform} device(s) ({jax.devices()[0].device_kind}){hosts},"
+        f" run folder {run.root}"
     )
-    trainer_ = trainer.make_train(cfg)
-    ckpts = checkpoint.Checkpoints(run.checkpoints_dir, keep=t.keep_checkpoints)
-    abstract = jax.eval_shape(trainer_.init, jax.random.PRNGKey(cfg.seed))
-    if resume and ckpts.latest_step() is not None:
+    env = make_env(cfg) if make_env is not None else None
+    trainer_ = trainer.make_train(cfg, env, mesh=mesh)
+    ckpts = None
+    if writer:
+        ckpts = checkpoint.Checkpoints(run.checkpoints_dir, keep=t.keep_checkpoints)
+    elif resume and run.checkpoints_dir.is_dir():
+        ckpts = checkpoint.Checkpoints(run.checkpoints_dir, read_only=True)
+    abstract = trainer_.abstract_state(jax.random.PRNGKey(cfg.seed))
+    if resume and ckpts is not None and ckpts.latest_step() is not None:
         state = trainer.restore_state(ckpts, abstract, trainer_, cfg)
-        print(f"resumed from checkpoint {ckpts.latest_step()} ({int(state.updates)} updates)")
+        say(f"resumed from checkpoint {ckpts.latest_step()} ({int(state.updates)} updates)")
     else:
         if resume:
-            print("no checkpoint in the run folder yet; starting it from the beginning")
-        state = jax.jit(trainer_.init)(jax.random.PRNGKey(cfg.seed))
+            say("no checkpoint in the run folder yet; starting it from the beginning")
+        state = trainer_.jit_init()(jax.random.PRNGKey(cfg.seed))
 
     start = time.monotonic()
-    chunk = jax.jit(trainer_.chunk, donate_argnums=0).lower(state).compile()
+    chunk = trainer_.jit_chunk().lower(state).compile()
     compile_s = time.monotonic() - start
 
-    metrics_file = metrics_log.JsonlWriter(run.metrics_path)
-    episodes_file = metrics_log.JsonlWriter(run.episodes_path)
-    board = metrics_log.TensorBoardWriter(run.tb_dir)
+    if writer:
+        metrics_file = metrics_log.JsonlWriter(run.metrics_path)
+        episodes_file = metrics_log.JsonlWriter(run.episodes_path)
+        board = metrics_log.TensorBoardWriter(run.tb_dir)
+        progress_display = metrics_log.Progress(t.total_updates)
+    else:
+        metrics_file = episodes_file = board = progress_display = _Nowhere()
     chunks_done = stalled = 0
-    with metrics_log.StopSignal() as stop, metrics_log.Progress(t.total_updates) as progress:
+    with metrics_log.StopSignal() as stop, progress_display as progress:
         progress.compile_done(compile_s)
-        while int(state.updates) < t.total_updates and not stop.requested:
+        while int(state.updates) < t.total_updates and not _stop_agreed(stop):
             tic = time.monotonic()
             state, out = chunk(state)
             jax.block_until_ready(state.updates)
@@ -171,13 +236,15 @@ def train(cfg, run, resume: bool) -> int:
                     " lower agent.learning_rate or set agent.grad_clip"
                 )
         trainer.save_state(ckpts, state, cfg)
-    why = "stop requested" if stop.requested else "budget reached"
-    print(
+    stopped = stop.requested or int(state.updates) < t.total_updates
+    why = "stop requested" if stopped else "budget reached"
+    say(
         f"{why}: {int(state.updates)} updates, {trainer.u64_value(state.env_steps)} env steps;"
         f" checkpoint {int(state.updates)} saved in {run.checkpoints_dir}"
     )
     for closer in (metrics_file, episodes_file, board, ckpts):
-        closer.close()
+        if closer is not None:
+            closer.close()
     return 0
 
 
@@ -199,12 +266,15 @@ def chunk_record(trainer_, state, out, seconds: float) -> dict:
     }
 
 
-def main(argv=None) -> int:
+def main(argv=None, make_env=None) -> int:
     args = parse_args(argv)
+    from mjxwalk import parallel
+
+    parallel.initialize_distributed(args.coordinator, args.num_processes, args.process_id)
     import jax
 
     cfg, run = load_config(args, jax.default_backend())
-    return train(cfg, run, resume=args.resume)
+    return train(cfg, run, resume=args.resume, make_env=make_env)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from flax import struct
+from jax.sharding import NamedSharding
+from jax.sharding import PartitionSpec as P
 
+from mjxwalk import parallel
 from mjxwalk.agent import anneal, explore, loss, replay, select
 from mjxwalk.agent.network import QNetwork
 from mjxwalk.config import Config
@@ -50,7 +53,7 @@ class TrainState:
     acting_params: dict  # the copy the envs act with, refreshed every acting_refresh updates
     target_params: dict  # Q(s', .) of the TD target; equal to params when target_refresh is 0
     opt_state: optax.OptState
-    replay: replay.ReplayState
+    replay: replay.GroupedReplay
     env: EnvState  # batched
     key: jax.Array
     updates: jax.Array  # int32: optax steps taken (2**31 of them would take years)
@@ -185,12 +188,21 @@ def make_env(cfg: Config, mj_model=None, mjx_model=None):
 
 
 class Trainer:
-    """The pure functions of one training config (see the module docstring)."""
+    """The pure functions of one training config (see the module docstring).
 
-    def __init__(self, cfg: Config, env=None):
+    With a ``mesh`` (``mjxwalk.parallel.make_mesh``) the env batch and the replay memory are
+    sharded over its ``data`` axis and everything else replicated (``state_sharding``); jit the
+    functions with ``jit_init`` and ``jit_chunk``. Without one, nothing is sharded.
+    """
+
+    def __init__(self, cfg: Config, env=None, mesh=None):
         if cfg.env.num_envs == "auto":
             raise ValueError("resolve the config (mjxwalk.config.resolve) before make_train")
         self.cfg = cfg
+        self.mesh = mesh
+        self.groups = parallel.replay_groups(cfg)
+        if mesh is not None:
+            parallel.check_divisible(cfg, mesh.size)
         self.env = env if env is not None else make_env(cfg)
         low = cfg.phase == "low_level"
         self.space = LOW_LEVEL_ACTIONS if low else STEP_ACTIONS
@@ -223,11 +235,82 @@ class Trainer:
         opt = optax.sgd(a.learning_rate) if a.optimizer == "sgd" else optax.adam(a.learning_rate)
         return optax.chain(optax.clip_by_global_norm(a.grad_clip), opt) if a.grad_clip else opt
 
+    # --- sharding -----------------------------------------------------------------------------
+
+    def _per_shard(self, f, in_specs, out_specs):
+        """``f`` run by every device on its own shard (``shard_map``); ``f`` itself without a
+        mesh. ``f`` must be one that gives the same rows on a shard as on the whole batch."""
+        if self.mesh is None:
+            return f
+        return jax.shard_map(
+            f, mesh=self.mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False
+        )
+
+    def _constrain(self, x, spec):
+        if self.mesh is None:
+            return x
+        return jax.lax.with_sharding_constraint(x, NamedSharding(self.mesh, spec))
+
+    def state_sharding(self, state: TrainState) -> TrainState:
+        """The ``NamedSharding`` of every leaf of ``state`` (arrays or abstract): the env batch
+        and the replay memory split over the ``data`` axis, the rest replicated."""
+        rep, data = NamedSharding(self.mesh, P()), NamedSharding(self.mesh, P(parallel.AXIS))
+        shardings = jax.tree.map(lambda _: rep, state)
+        return shardings.replace(
+            env=jax.tree.map(lambda _: data, state.env),
+            replay=jax.tree.map(lambda _: data, state.replay),
+        )
+
+    def abstract_state(self, key: jax.Array) -> TrainState:
+        """``jax.eval_shape`` of ``init``, with each leaf's sharding when there is a mesh (the
+        template a checkpoint restores into, re-sharded for this device count)."""
+        abstract = jax.eval_shape(self.init, key)
+        if self.mesh is None:
+            return abstract
+        return jax.tree.map(
+            lambda a, s: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=s),
+            abstract,
+            self.state_sharding(abstract),
+        )
+
+    def jit_init(self):
+        """``init`` jitted, its output laid out by ``state_sharding``."""
+        if self.mesh is None:
+            return jax.jit(self.init)
+        abstract = jax.eval_shape(self.init, jax.random.PRNGKey(0))
+        return jax.jit(self.init, out_shardings=self.state_sharding(abstract))
+
+    def jit_chunk(self, donate: bool = True):
+        """``chunk`` jitted, the state in and out laid out by ``state_sharding`` and the
+        chunk's outputs replicated (every process can read them)."""
+        donate_argnums = (0,) if donate else ()
+        if self.mesh is None:
+            return jax.jit(self.chunk, donate_argnums=donate_argnums)
+        sharding = self.state_sharding(jax.eval_shape(self.init, jax.random.PRNGKey(0)))
+        rep = NamedSharding(self.mesh, P())
+        return jax.jit(
+            self.chunk,
+            in_shardings=(sharding,),
+            out_shardings=(sharding, rep),
+            donate_argnums=donate_argnums,
+        )
+
+    def _env_step(self, env_state, action, attempted):
+        """Every env's step; each device steps its own envs."""
+        spec = P(parallel.AXIS)
+        return self._per_shard(jax.vmap(self.env.step), (spec, spec, spec), spec)(
+            env_state, action, attempted
+        )
+
     # --- construction -------------------------------------------------------------------------
 
     def init(self, key: jax.Array) -> TrainState:
         key, net_key, env_key = jax.random.split(key, 3)
-        env_state = jax.vmap(self.env.reset)(jax.random.split(env_key, self.num_envs))
+        # env i resets with key i of the global batch, on whichever device holds it
+        env_keys = self._constrain(jax.random.split(env_key, self.num_envs), P(parallel.AXIS))
+        env_state = self._per_shard(jax.vmap(self.env.reset), P(parallel.AXIS), P(parallel.AXIS))(
+            env_keys
+        )
         dummy_obs = jnp.zeros(self.env.observation_size, jnp.float32)
         params = self.network.init(net_key, dummy_obs, jnp.zeros(self.space.num_values))
         example = Transition(
@@ -246,7 +329,7 @@ class Trainer:
             acting_params=params,
             target_params=params,
             opt_state=self.optimizer.init(params),
-            replay=replay.init(example, capacity),
+            replay=replay.init_grouped(example, capacity, self.groups),
             env=env_state,
             key=key,
             updates=jnp.int32(0),
@@ -377,7 +460,15 @@ class Trainer:
             keys = jax.random.split(key, 2 * t.updates_per_iteration).reshape(
                 t.updates_per_iteration, 2, -1
             )
-            batches = jax.vmap(lambda k: replay.sample(ts.replay, k, t.minibatch))(keys[:, 0])
+            # (updates, G, minibatch / G): row j of a minibatch comes from group j // (M / G)
+            slots = jax.vmap(lambda k: replay.sample_indices(ts.replay, k, t.minibatch))(keys[:, 0])
+            slots = self._constrain(slots, P(None, parallel.AXIS))
+            # each device gathers its rows from its own groups
+            batches = self._per_shard(
+                lambda rb, s: jax.vmap(replay.gather, in_axes=(None, 0))(rb, s),
+                (P(parallel.AXIS), P(None, parallel.AXIS)),
+                P(None, parallel.AXIS),
+            )(ts.replay, slots)
             inputs = (batches, keys[:, 1], jnp.broadcast_to(ready, (t.updates_per_iteration,)))
         carry = (ts.params, ts.opt_state, ts.target_params, ts.updates, zeros)
         (params, opt_state, target, updates, sums), _ = jax.lax.scan(one_update, carry, inputs)
@@ -399,10 +490,15 @@ class Trainer:
         ts, sums, sample = carry
         key, act_key, learn_key, sample_key = jax.random.split(ts.key, 4)
         action, explored, attempted = self.act(ts.acting_params, ts.env, act_key, ts.updates)
-        env = jax.vmap(self.env.step)(ts.env, action, attempted)
+        action = self._constrain(action, P(parallel.AXIS))
+        env = self._env_step(ts.env, action, attempted)
         fresh = make_transition(ts.env, action, env)
         valid = ~env.invalid
-        rb = replay.add(ts.replay, fresh, valid) if self.cfg.train.mode == "replay" else ts.replay
+        rb = ts.replay
+        if self.cfg.train.mode == "replay":
+            # each device adds its own envs' transitions to its own groups
+            spec = P(parallel.AXIS)
+            rb = self._per_shard(replay.add_grouped, (spec, spec, spec), spec)(rb, fresh, valid)
         ts = ts.replace(env=env, replay=rb, key=key)
         ts, learn = self._learn(ts, fresh, valid, learn_key)
 
@@ -564,13 +660,17 @@ def _strip_empty(tree):
 
 
 def _fill_empty(stripped, template):
-    """Puts back the empty arrays ``_strip_empty`` dropped, from the abstract state."""
+    """Puts back the empty arrays ``_strip_empty`` dropped, from the abstract state (with its
+    sharding, where it has one)."""
     leaves, treedef = jax.tree.flatten(template)
     kept = iter(jax.tree.leaves(stripped))
-    out = [
-        jnp.zeros(leaf.shape, leaf.dtype) if np.prod(leaf.shape) == 0 else next(kept)
-        for leaf in leaves
-    ]
+
+    def empty(leaf):
+        sharding = getattr(leaf, "sharding", None)
+        make = lambda: jnp.zeros(leaf.shape, leaf.dtype)  # noqa: E731
+        return jax.jit(make, out_shardings=sharding)() if sharding is not None else make()
+
+    out = [empty(leaf) if np.prod(leaf.shape) == 0 else next(kept) for leaf in leaves]
     return treedef.unflatten(out)
 
 
@@ -586,14 +686,24 @@ def _lean(state, cfg: Config):
 def save_state(ckpts, state: TrainState, cfg: Config) -> None:
     """Saves the state under its update count, without the replay memory when
     ``train.save_replay`` is false (a resumed run refills it) and without the env states when
-    ``train.save_env_state`` is false (a resumed run starts fresh episodes)."""
-    ckpts.save(int(state.updates), _strip_empty(_lean(state, cfg)))
+    ``train.save_env_state`` is false (a resumed run starts fresh episodes).
+
+    The arrays are saved whole, whatever the device count, so any device count can restore them
+    (``restore_state`` re-shards them). In a multi-host run every process must call this (the
+    sharded arrays are gathered first), and only process 0 writes."""
+    lean = parallel.to_host(_strip_empty(_lean(state, cfg)))
+    if parallel.is_writer():
+        ckpts.save(int(state.updates), lean)
 
 
 def restore_state(
     ckpts, abstract: TrainState, trainer: Trainer, cfg: Config, step=None, *, refill=True
 ):
     """The state of checkpoint ``step`` (the latest when None), shaped like ``abstract``.
+
+    With ``abstract`` from ``Trainer.abstract_state`` each array is read straight into this
+    trainer's sharding (orbax reads each device's slice), so a checkpoint written on any device
+    count resumes on any other that divides the batch sizes.
 
     With ``refill`` false, the parts the config leaves out of checkpoints stay None (evaluation
     needs only the parameters, and a fresh replay memory and env batch cost memory and a compile).
@@ -604,7 +714,7 @@ def restore_state(
         return restored
     # The left-out parts come from a fresh init; its key is derived from the restored one, so a
     # resumed run's new episodes differ from the first run's.
-    fresh = jax.jit(trainer.init)(jax.random.fold_in(restored.key, 1))
+    fresh = trainer.jit_init()(jax.random.fold_in(restored.key, 1))
     if not cfg.train.save_replay:
         restored = restored.replace(replay=fresh.replay)
     if not cfg.train.save_env_state:
@@ -612,9 +722,10 @@ def restore_state(
     return restored
 
 
-def make_train(cfg: Config, env: LowLevelEnv | None = None) -> Trainer:
-    """The trainer of a resolved config (``mjxwalk.config.resolve``)."""
-    return Trainer(cfg, env)
+def make_train(cfg: Config, env: LowLevelEnv | None = None, mesh=None) -> Trainer:
+    """The trainer of a resolved config (``mjxwalk.config.resolve``), sharded over ``mesh``
+    (``mjxwalk.parallel.make_mesh``) when one is given."""
+    return Trainer(cfg, env, mesh)
 
 
 def chunks_needed(trainer: Trainer, total_updates: int) -> int:

@@ -174,3 +174,117 @@ def sample(state: ReplayState, key: jax.Array, batch_size: int) -> chex.ArrayTre
     # The filled slots are always [0, size): the ring fills from slot 0 and only wraps when full.
     idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(state.size, 1))
     return jax.tree.map(lambda buf: buf[idx], state.storage)
+
+
+# --- the grouped buffer: one ring per env group, for sharding over devices -------------------
+
+
+@struct.dataclass
+class GroupedReplay:
+    """``G`` rings of ``capacity / G`` slots in one flat storage, one ring per env group.
+
+    Env ``e`` of a batch of ``E`` belongs to group ``e // (E / G)``, and its transitions go to that
+    group's ring, slots ``[g * capacity / G, (g + 1) * capacity / G)`` of ``storage``. A minibatch
+    of ``M`` rows takes rows ``[g * M / G, (g + 1) * M / G)`` from group ``g``: global sample ``j``
+    comes from group ``j // (M / G)``, uniformly over that group's filled slots. The layout does
+    not depend on how many devices hold it: with the leading axis sharded over ``D`` devices
+    (``D`` divides ``G``), device ``d`` holds groups ``[d * G / D, (d + 1) * G / D)`` whole, adds
+    its own envs' transitions and draws its own part of every minibatch, with no communication.
+    With ``G = 1`` this is exactly the single ring of ``init``/``add``/``sample``.
+
+    Attributes:
+        storage: pytree of arrays with leading axis ``capacity`` (group-major).
+        insert_index: int32 (G,), each ring's next slot, in ``[0, capacity / G)``.
+        group_size: int32 (G,), each ring's filled slots.
+    """
+
+    storage: chex.ArrayTree
+    insert_index: jax.Array
+    group_size: jax.Array
+
+    @property
+    def capacity(self) -> int:
+        return jax.tree_util.tree_leaves(self.storage)[0].shape[0]
+
+    @property
+    def groups(self) -> int:
+        return self.insert_index.shape[0]
+
+    @property
+    def size(self) -> jax.Array:
+        """int32 (): the transitions held over all groups."""
+        return jnp.sum(self.group_size, dtype=jnp.int32)
+
+
+def init_grouped(example_transition: chex.ArrayTree, capacity: int, groups: int) -> GroupedReplay:
+    """An empty grouped buffer of ``groups`` rings (``groups`` must divide ``capacity``)."""
+    if groups < 1 or capacity % groups:
+        raise ValueError(f"{groups} replay groups do not divide the capacity {capacity}")
+    ring = init(example_transition, capacity)
+    return GroupedReplay(
+        storage=ring.storage,
+        insert_index=jnp.zeros(groups, jnp.int32),
+        group_size=jnp.zeros(groups, jnp.int32),
+    )
+
+
+def add_grouped(
+    state: GroupedReplay, transitions: chex.ArrayTree, mask: jax.Array
+) -> GroupedReplay:
+    """``add`` for each group: rows ``[g * B / G, (g + 1) * B / G)`` go to ring ``g``.
+
+    Works on any contiguous run of groups with their rows (a device's shard), since no group
+    reads another's rows or slots. ``B`` must divide by ``G``.
+    """
+    groups, capacity = state.groups, state.capacity
+    batch = _batch_size(transitions)
+    if batch % groups:
+        raise ValueError(f"a batch of {batch} rows does not split over {groups} replay groups")
+    chex.assert_shape(mask, (batch,))
+    chex.assert_type(mask, bool)
+    chex.assert_trees_all_equal_dtypes(
+        transitions, state.storage, custom_message="added transitions must match storage dtypes"
+    )
+    per_ring = capacity // groups
+    masks = mask.reshape(groups, batch // groups)
+    local = jax.vmap(write_slots, in_axes=(0, 0, None))(state.insert_index, masks, per_ring)
+    offset = (jnp.arange(groups, dtype=jnp.int32) * per_ring)[:, None]
+    slots = jnp.where(local == per_ring, capacity, local + offset).reshape(batch)
+    storage = jax.tree.map(
+        lambda buf, rows: buf.at[slots].set(rows, mode="drop"), state.storage, transitions
+    )
+    kept = jnp.sum(masks, axis=1, dtype=jnp.int32)
+    return state.replace(
+        storage=storage,
+        insert_index=((state.insert_index + kept) % per_ring).astype(jnp.int32),
+        group_size=jnp.minimum(state.group_size + kept, per_ring).astype(jnp.int32),
+    )
+
+
+def sample_indices(state: GroupedReplay, key: jax.Array, batch_size: int) -> jax.Array:
+    """int32 (G, batch_size / G): the slot, within its group's ring, of every minibatch row.
+
+    Row ``j`` of the minibatch is element ``(j // (M / G), j % (M / G))``; its random bits
+    depend only on ``key`` and ``j`` (JAX's partitionable threefry), so each device can draw its
+    own rows and the draw does not depend on the device count.
+    """
+    groups = state.groups
+    if batch_size < 1 or batch_size % groups:
+        raise ValueError(f"a minibatch of {batch_size} does not split over {groups} replay groups")
+    high = jnp.maximum(state.group_size, 1)[:, None]
+    return jax.random.randint(key, (groups, batch_size // groups), 0, high)
+
+
+def gather(state: GroupedReplay, indices: jax.Array) -> chex.ArrayTree:
+    """The transitions at ``indices`` (G, K) from ``sample_indices``, as (G * K,) rows.
+
+    Like ``add_grouped``, works on any contiguous run of groups (a device's shard)."""
+    groups = state.groups
+    per_ring = state.capacity // groups
+    flat = (indices + (jnp.arange(groups, dtype=jnp.int32) * per_ring)[:, None]).reshape(-1)
+    return jax.tree.map(lambda buf: buf[flat], state.storage)
+
+
+def sample_grouped(state: GroupedReplay, key: jax.Array, batch_size: int) -> chex.ArrayTree:
+    """A minibatch with ``batch_size / G`` rows from each group (with ``G = 1``, ``sample``)."""
+    return gather(state, sample_indices(state, key, batch_size))

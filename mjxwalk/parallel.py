@@ -1,0 +1,173 @@
+"""One trainer over several devices and hosts, on JAX's own runtime: a ``data`` mesh axis.
+
+What is sharded and what is not (``Trainer.state_sharding``):
+
+* the env batch (every leaf of ``TrainState.env``, leading axis ``env.num_envs``) and the replay
+  memory (``TrainState.replay``: storage, and each env group's ring counters) are split over the
+  ``data`` axis: device ``d`` of ``D`` holds envs ``[d E/D, (d+1) E/D)`` and the replay groups of
+  those envs;
+* parameters, the acting and target copies, the optimiser state, the key and the counters are
+  replicated.
+
+Each iteration, every device steps its own envs (``shard_map`` of the env's step), adds their
+transitions to its own replay groups, and draws its own ``minibatch / D`` rows of every
+minibatch from them (sample ``j`` of a minibatch comes from replay group ``j // (minibatch / G)``,
+``mjxwalk.agent.replay.GroupedReplay``). The TD loss is the mean over the whole (global)
+minibatch, so its gradient is the average of the devices' gradients: XLA inserts the all-reduce
+(GSPMD), and every device applies the same update to its copy of the parameters. The effective
+batch size of an update is ``train.minibatch`` whatever the device count; a device computes
+``minibatch / D`` rows of it.
+
+Random keys are drawn for global indices: env ``i`` acts and resets with row ``i`` of
+``split(key, num_envs)``, and minibatch row ``j`` with the ``j``-th draw of the update's key
+(JAX's partitionable threefry computes each device's rows locally). So a run with the same config
+gives the same numbers, up to float summation order, on 1, 2 or 4 devices, or on 2 hosts of 2.
+
+Multi-host runs call ``jax.distributed.initialize`` (``initialize_distributed``); the mesh then
+spans every device of every process, and only process 0 writes metrics and checkpoints.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from mjxwalk.config import Config, ConfigError
+
+AXIS = "data"
+#: Environment variables read when the flags are not given (JAX also reads
+#: JAX_COORDINATOR_ADDRESS itself).
+ENV_COORDINATOR = "MJXWALK_COORDINATOR"
+ENV_NUM_PROCESSES = "MJXWALK_NUM_PROCESSES"
+ENV_PROCESS_ID = "MJXWALK_PROCESS_ID"
+
+
+def add_distributed_flags(parser) -> None:
+    """The ``--coordinator``, ``--num-processes`` and ``--process-id`` flags of a multi-host run."""
+    group = parser.add_argument_group("several hosts (jax.distributed.initialize)")
+    group.add_argument(
+        "--coordinator",
+        default=os.environ.get(ENV_COORDINATOR),
+        metavar="HOST:PORT",
+        help=f"address of process 0's coordinator (or ${ENV_COORDINATOR})",
+    )
+    group.add_argument(
+        "--num-processes",
+        type=int,
+        default=_env_int(ENV_NUM_PROCESSES),
+        help=f"number of processes in the run (or ${ENV_NUM_PROCESSES})",
+    )
+    group.add_argument(
+        "--process-id",
+        type=int,
+        default=_env_int(ENV_PROCESS_ID),
+        help=f"this process's index, 0 to N-1; 0 writes the outputs (or ${ENV_PROCESS_ID})",
+    )
+
+
+def _env_int(name: str) -> int | None:
+    value = os.environ.get(name)
+    return int(value) if value else None
+
+
+def initialize_distributed(coordinator, num_processes, process_id) -> bool:
+    """Joins a multi-process run when any of the three is given; returns whether it did.
+
+    CPU devices exchange data through gloo (JAX's CPU collectives); GPUs use NCCL as usual.
+    """
+    if coordinator is None and num_processes is None and process_id is None:
+        return False
+    from mjxwalk.cli import UserError
+
+    if None in (coordinator, num_processes, process_id):
+        raise UserError("a multi-host run needs --coordinator, --num-processes and --process-id")
+    if not 0 <= process_id < num_processes:
+        raise UserError(f"--process-id must be in [0, {num_processes}), got {process_id}")
+    import jax
+
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(
+        coordinator_address=coordinator, num_processes=num_processes, process_id=process_id
+    )
+    return True
+
+
+def device_count(cfg: Config) -> int:
+    """The devices ``train.devices`` asks for, checked against those JAX sees."""
+    import jax
+
+    available = jax.device_count()
+    wanted = cfg.train.devices
+    if wanted == "auto":
+        return available
+    if wanted > available:
+        raise ConfigError(f"config.train.devices is {wanted}, but JAX sees {available} devices")
+    if jax.process_count() > 1 and wanted != available:
+        raise ConfigError(
+            f"config.train.devices must be 'auto' or {available} (every device of every"
+            f" process) in a multi-host run, got {wanted}"
+        )
+    return wanted
+
+
+def replay_groups(cfg: Config) -> int:
+    """The replay memory's env groups (``train.replay_groups``; 1 in ``paper`` mode)."""
+    t = cfg.train
+    if t.mode != "replay":
+        return 1
+    if t.replay_groups == "auto":
+        return math.gcd(int(cfg.env.num_envs), t.minibatch, t.replay_capacity)
+    if int(cfg.env.num_envs) % t.replay_groups:
+        raise ConfigError(
+            f"config.train.replay_groups ({t.replay_groups}) must divide env.num_envs"
+            f" ({cfg.env.num_envs})"
+        )
+    return t.replay_groups
+
+
+def check_divisible(cfg: Config, devices: int) -> None:
+    """One-line errors for a batch that does not split evenly over ``devices``."""
+    t = cfg.train
+    sizes = [("env.num_envs", int(cfg.env.num_envs))]
+    if t.mode == "replay":
+        sizes += [("train.minibatch", t.minibatch), ("train.replay_capacity", t.replay_capacity)]
+    for name, size in sizes:
+        if size % devices:
+            raise ConfigError(
+                f"config.{name} ({size}) must divide by the device count ({devices});"
+                " change it or set train.devices"
+            )
+    groups = replay_groups(cfg)
+    if groups % devices:
+        raise ConfigError(
+            f"config.train.replay_groups ({groups}) must divide by the device count ({devices})"
+        )
+
+
+def make_mesh(cfg: Config):
+    """The 1-D ``data`` mesh over the config's devices (``train.devices``)."""
+    import jax
+    import numpy as np
+
+    n = device_count(cfg)
+    check_divisible(cfg, n)
+    return jax.sharding.Mesh(np.asarray(jax.devices()[:n]), (AXIS,))
+
+
+def is_writer() -> bool:
+    """Whether this process writes the run's outputs (process 0 of a multi-host run)."""
+    import jax
+
+    return jax.process_index() == 0
+
+
+def to_host(tree):
+    """``tree`` as host numpy arrays, gathered from every process (a collective: every process
+    calls it). In a single process the arrays are returned as they are."""
+    import jax
+
+    if jax.process_count() == 1:
+        return tree
+    from jax.experimental import multihost_utils
+
+    return multihost_utils.process_allgather(tree, tiled=True)

@@ -1,0 +1,150 @@
+"""A pure-JAX toy env with the trainer's env interface, for tests that must compile in seconds.
+
+``PointEnv`` walks a point on the plane towards a random goal with the six discrete actions of
+the high and mixed levels (``phase: high_level``): each action moves it 0.2 m along one of six
+headings, with a little noise drawn from the env's own key. Leaving a 3 m square is a fall,
+coming within 0.3 m of the goal reaches it, and ``steps.max_actions`` truncates. An action that
+repeats the previous one among the last two headings counts as dangerous, so the safeguard's
+plumbing has something to count. Finished episodes reset in place, as the real envs do.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from mjxwalk.config import Config
+
+NUM_ACTIONS = 6
+_HEADINGS = np.stack(
+    [np.cos(np.arange(NUM_ACTIONS) * np.pi / 3), np.sin(np.arange(NUM_ACTIONS) * np.pi / 3)], -1
+).astype(np.float32)
+
+
+@struct.dataclass
+class PointInfo:
+    steps: jax.Array
+    total_return: jax.Array
+    fell: jax.Array
+    reached_goal: jax.Array
+    distance: jax.Array
+    dangerous: jax.Array
+
+
+@struct.dataclass
+class PointState:
+    pos: jax.Array  # (2,)
+    goal: jax.Array  # (2,)
+    last_action: jax.Array  # int32, -1 at the start
+    steps: jax.Array
+    episode_return: jax.Array
+    dangerous_count: jax.Array
+    obs: jax.Array
+    final_obs: jax.Array
+    reward: jax.Array
+    terminal: jax.Array
+    truncated: jax.Array
+    invalid: jax.Array
+    info: PointInfo
+    metrics: dict
+    key: jax.Array
+
+
+class PointEnv:
+    """See the module docstring; ``cfg`` supplies ``steps.max_actions``."""
+
+    observation_size = 7
+    reward_metrics = ("reward/progress", "reward/fall")
+
+    def __init__(self, cfg: Config, *unused):
+        self.max_steps = int(cfg.steps.max_actions)
+
+    def observation_scale(self) -> np.ndarray:
+        return np.full(self.observation_size, 0.5, np.float32)
+
+    @staticmethod
+    def _obs(pos, goal, last_action):
+        last = jnp.asarray(last_action, jnp.float32)[None] / NUM_ACTIONS
+        return jnp.concatenate([pos, goal, goal - pos, last]).astype(jnp.float32)
+
+    def reset(self, key: jax.Array) -> PointState:
+        key, goal_key = jax.random.split(key)
+        goal = jax.random.uniform(goal_key, (2,), minval=-2.0, maxval=2.0)
+        pos = jnp.zeros(2, jnp.float32)
+        obs = self._obs(pos, goal, -1)
+        zf, zi, no = jnp.float32(0), jnp.int32(0), jnp.bool_(False)
+        return PointState(
+            pos=pos,
+            goal=goal,
+            last_action=jnp.int32(-1),
+            steps=zi,
+            episode_return=zf,
+            dangerous_count=zi,
+            obs=obs,
+            final_obs=obs,
+            reward=zf,
+            terminal=no,
+            truncated=no,
+            invalid=no,
+            info=PointInfo(zi, zf, no, no, jnp.linalg.norm(goal), zi),
+            metrics={name: zf for name in self.reward_metrics},
+            key=key,
+        )
+
+    def dangerous(self, state: PointState, action: jax.Array) -> jax.Array:
+        return (action == state.last_action) & (action >= 4)
+
+    def allowed(self, state: PointState) -> jax.Array:
+        return jax.vmap(lambda a: ~self.dangerous(state, a))(jnp.arange(NUM_ACTIONS))
+
+    def step(self, state: PointState, action: jax.Array, attempted_dangerous=None) -> PointState:
+        key, noise_key, reset_key = jax.random.split(state.key, 3)
+        move = jnp.asarray(_HEADINGS)[action] * 0.2 + 0.02 * jax.random.normal(noise_key, (2,))
+        pos = state.pos + move
+        before = jnp.linalg.norm(state.goal - state.pos)
+        distance = jnp.linalg.norm(state.goal - pos)
+        fell = jnp.max(jnp.abs(pos)) > 3.0
+        reached = (distance < 0.3) & ~fell
+        steps = state.steps + 1
+        terminal = fell | reached
+        truncated = (steps >= self.max_steps) & ~terminal
+        progress = before - distance
+        reward = jnp.where(fell, -0.25, jnp.clip(progress, -0.25, 0.25)).astype(jnp.float32)
+        attempted = (
+            self.dangerous(state, action) if attempted_dangerous is None else attempted_dangerous
+        )
+        dangerous_count = state.dangerous_count + attempted.astype(jnp.int32)
+        episode_return = state.episode_return + reward
+        obs = self._obs(pos, state.goal, action)
+        info = PointInfo(steps, episode_return, fell, reached, distance, dangerous_count)
+        stepped = state.replace(
+            pos=pos,
+            last_action=jnp.asarray(action, jnp.int32),
+            steps=steps,
+            episode_return=episode_return,
+            dangerous_count=dangerous_count,
+            obs=obs,
+            final_obs=obs,
+            reward=reward,
+            terminal=terminal,
+            truncated=truncated,
+            invalid=jnp.bool_(False),
+            info=info,
+            metrics={"reward/progress": progress, "reward/fall": fell.astype(jnp.float32)},
+            key=key,
+        )
+        fresh = self.reset(reset_key)
+        done = terminal | truncated
+        # a finished episode starts over; the transition keeps what it reached and its totals
+        restarted = fresh.replace(
+            final_obs=obs,
+            reward=reward,
+            terminal=terminal,
+            truncated=truncated,
+            invalid=stepped.invalid,
+            info=info,
+            metrics=stepped.metrics,
+        )
+        return jax.tree.map(lambda r, s: jnp.where(done, r, s), restarted, stepped)
