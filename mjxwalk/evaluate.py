@@ -182,7 +182,7 @@ def _quiet_absl():
         logger.setLevel(level)
 
 
-def load_policy(run_dir: str | Path, cfg, step: int | None) -> Policy:
+def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
     """Restores checkpoint ``step`` (the latest when None) of a run into its config's state.
 
     Raises:
@@ -207,7 +207,9 @@ def load_policy(run_dir: str | Path, cfg, step: int | None) -> Policy:
                 f" (available: {', '.join(map(str, steps))})"
             )
         chosen = steps[-1] if step is None else step
-        trainer_ = trainer.make_train(cfg)
+        # Unsharded, on one device: a checkpoint holds whole arrays whatever the device count
+        # it was written with, so any run's restores here.
+        trainer_ = trainer.make_train(cfg, env)
         abstract = jax.eval_shape(trainer_.init, jax.random.PRNGKey(cfg.seed))
         state = trainer.restore_state(ckpts, abstract, trainer_, cfg, chosen, refill=False)
     return Policy(trainer=trainer_, params=state.params, step=chosen, updates=int(state.updates))
