@@ -138,7 +138,7 @@ def check_divisible(cfg: Config, devices: int) -> None:
                 " change it or set train.devices"
             )
     groups = replay_groups(cfg)
-    if groups % devices:
+    if t.mode == "replay" and groups % devices:
         raise ConfigError(
             f"config.train.replay_groups ({groups}) must divide by the device count ({devices})"
         )

@@ -256,9 +256,11 @@ class Trainer:
         and the replay memory split over the ``data`` axis, the rest replicated."""
         rep, data = NamedSharding(self.mesh, P()), NamedSharding(self.mesh, P(parallel.AXIS))
         shardings = jax.tree.map(lambda _: rep, state)
+        # train.mode paper keeps a one-slot placeholder memory: replicated
+        memory = data if self.cfg.train.mode == "replay" else rep
         return shardings.replace(
             env=jax.tree.map(lambda _: data, state.env),
-            replay=jax.tree.map(lambda _: data, state.replay),
+            replay=jax.tree.map(lambda _: memory, state.replay),
         )
 
     def abstract_state(self, key: jax.Array) -> TrainState:
