@@ -148,7 +148,10 @@ def inverse(foot_pos: jax.Array, foot_yaw: jax.Array, side: jax.Array) -> jax.Ar
 
     Returns:
       (6,) hpz, hpx, hpy, kny, aky, akx (rad). Joint limits are not applied. A target out of reach
-      gives the nearest stretched (or fully folded) leg, still finite.
+      gives the nearest stretched (or fully folded) leg, still finite. Of the two knee solutions
+      the forward-bent one, ``kny >= _KNEE_STRAIGHT`` (about 0.13 rad), is returned, so the round
+      trip ``inverse(forward(q)) == q`` holds for knees bent more than that (the gait's are
+      0.4 rad and more).
     """
     foot_pos = jnp.asarray(foot_pos)
     dtype = foot_pos.dtype

@@ -26,6 +26,37 @@ side by side; actions 2 and 3 bring the left and right foot from behind to besid
 (``paper_request``). The turning actions 4 and 5 are two footsteps with a yaw change
 (``turn_requests``).
 
+High-level actions: ``rollout_action(mjx_model, params, gains, bodies, data, action, n_steps)``
+runs action 0-5 from any state in ``n_steps = action_steps(params, dt)`` physics steps (two
+footsteps' worth, the same for every action so that a vmapped batch stays in lock-step). Actions
+0-3 are one footstep and then its end pose held under feedback; 4 and 5 are two footsteps of half
+the steps each (``action_requests``). Each footstep starts from the measured feet (``track_feet``)
+and the first from the measured crouch (``measured_crouch``), so any action may follow any other.
+
+Feedback used in MJX, all in ``closed_loop_targets``, at every physics step (5 ms):
+
+- ``track_feet``: the request is re-based on the measured feet at the footstep's start and at
+  touchdown, so that actions chain from wherever the feet really are.
+- ``balance_shift``: the planned CoM point moves against the measured CoM error and (low-passed,
+  ``BalanceGains.vel_filter``) velocity. Needed because one foot on MuJoCo's soft floor is
+  statically unstable (see its docstring); open loop, the robot rolls over the stance foot during
+  the weight shift.
+- ``level_pelvis``: stance-hip roll and pitch corrections against the measured pelvis tilt, so
+  the hip servos' give under the upper body does not put the swing foot down inside its target.
+
+Status (measured with ``benchmarks/stepgen_actions.py``, docs/step-generator.md): the plan, the
+IK and the action plumbing are tested and exact; in MJX the robot does NOT yet reliably survive a
+footstep. MJX's plane-box collision (``mujoco/mjx/_src/collision_convex.py: plane_convex``) keeps
+only the box corners within 1 mm of the deepest one, so a loaded foot box tilted by more than
+about 0.3 degrees stands on a single corner: the feet chatter even at the ``stand`` keyframe
+(up to 1.5 cm of hop, steps with no contact at all), and in single support the stance foot rocks
+and spins. From the ``stand`` keyframe, actions 0, 4 and 5 fell in every run on the project's
+model and chains survived one footstep in about half the cases, at random. With the foot boxes
+replaced by corner spheres (an experiment in the benchmark, not the project's model) the single
+footsteps 0-3 from the stand stay up (the left foot lands 0.18-0.20 m forward for action 0) but
+the stance foot slides (5-11 cm) and yaws (up to 12 degrees), and turns and second actions
+mostly still fall.
+
 Everything here is pure ``jnp`` on one robot: ``targets_at`` can be jitted and vmapped over
 requests and times. ``trajectory`` needs the phase durations as Python numbers (they fix the
 number of samples).
@@ -435,12 +466,18 @@ class BalanceGains:
       com_kd: its CoM velocity gain (s).
       max_shift: clip (m) on each component of that shift.
       pelvis: gain of ``level_pelvis`` (rad of stance-hip correction per rad of pelvis tilt).
+      vel_filter: time constant (s) of the first-order low-pass filter that ``rollout_footstep``
+        and ``rollout_action`` put on the measured CoM velocity before ``balance_shift`` sees it.
+        MJX's foot contacts chatter (the feet bounce by up to a centimetre even at the ``stand``
+        keyframe under constant targets), and the raw velocity carries that chatter into the
+        servo targets.
     """
 
     com_kp: float = 2.0
     com_kd: float = 0.3
     max_shift: float = 0.08
     pelvis: float = 1.0
+    vel_filter: float = 0.05
 
 
 class Measurement(NamedTuple):
@@ -611,6 +648,15 @@ class FootstepTrace(NamedTuple):
     pelvis_pos: jax.Array  # (T, 3)
     torso_up_z: jax.Array  # (T,) z of the torso's up axis: cos of its tilt
     foot_pos: jax.Array  # (T, 2, 3)
+    ctrl: jax.Array  # (T, 30) the servo targets applied at each step
+
+
+def _filtered(gains: BalanceGains, dt: float, m: Measurement, vel: jax.Array):
+    """The measurement with its CoM velocity low-passed (``gains.vel_filter``); returns it and the
+    new filter state."""
+    alpha = dt / (gains.vel_filter + dt)
+    vel = vel + alpha * (m.com_vel - vel)
+    return m._replace(com_vel=vel), vel
 
 
 def rollout_footstep(
@@ -641,23 +687,89 @@ def rollout_footstep(
     Returns:
       ``(data, FootstepTrace)``.
     """
+    two = jax.tree.map(lambda x: jnp.stack([x, x]), base)
+    return _rollout(
+        mjx_model, params, gains, bodies, data, two, jnp.asarray(False), n_steps, n_steps
+    )
+
+
+def _rollout(mjx_model, params, gains, bodies, data, requests, two_steps, n_steps, n_first):
+    """Runs ``requests[0]`` for ``n_first`` physics steps, then, if ``two_steps``, ``requests[1]``
+    from its own start (time reset, feet re-measured), else ``requests[0]`` on (its end pose
+    held under feedback), to ``n_steps`` in all."""
     from mujoco import mjx  # here, so that the pure planning code needs no MJX
 
     dt = float(mjx_model.opt.timestep)
     left, right, pelvis, torso = bodies
     feet = jnp.array([left, right])
+    two_steps = jnp.asarray(two_steps)
 
     def step(carry, i):
-        d, held = carry
-        t = i.astype(jnp.float32) * dt
-        m = measure(mjx_model.body_mass, feet, pelvis, d)
+        d, held, vel = carry
+        second = two_steps & (i >= n_first)
+        base = jax.tree.map(lambda x: jnp.where(second, x[1], x[0]), requests)
+        t = jnp.where(second, i - n_first, i).astype(jnp.float32) * dt
+        m, vel = _filtered(gains, dt, measure(mjx_model.body_mass, feet, pelvis, d), vel)
         ctrl, held = closed_loop_targets(params, gains, base, held, t, dt, m)
         d = mjx.step(mjx_model, d.replace(ctrl=ctrl))
-        trace = FootstepTrace(d.xpos[pelvis], d.xmat[torso, 2, 2], d.xpos[feet])
-        return (d, held), trace
+        trace = FootstepTrace(d.xpos[pelvis], d.xmat[torso, 2, 2], d.xpos[feet], ctrl)
+        return (d, held, vel), trace
 
-    (data, _), trace = jax.lax.scan(step, (data, base), jnp.arange(n_steps))
+    first = jax.tree.map(lambda x: x[0], requests)
+    vel0 = com_state(mjx_model.body_mass, data)[1]
+    (data, _, _), trace = jax.lax.scan(step, (data, first, vel0), jnp.arange(n_steps))
     return data, trace
+
+
+def action_steps(params: GaitParams, dt: float) -> int:
+    """Physics steps every high-level action takes (static): two footsteps' worth."""
+    return 2 * int(round(params.duration / dt))
+
+
+def measured_crouch(params: GaitParams, pelvis_z, feet_z) -> jax.Array:
+    """How far (a fraction of ``params.crouch``, clipped to [0, 1]) the pelvis really is below
+    its ``stand`` height above the ankles; the start crouch of a request made from a state."""
+    stand_z = _stand_geometry()[0][2]
+    drop = stand_z - (pelvis_z - jnp.mean(feet_z))
+    return jnp.clip(drop / params.crouch, 0.0, 1.0).astype(jnp.float32)
+
+
+def action_requests(params: GaitParams, action, crouch_start=0.0) -> tuple[StepRequest, jax.Array]:
+    """The two footsteps of high-level action ``action`` (0-5, traced) and whether the second is
+    a real footstep (the turns) rather than the first's end pose held (actions 0-3).
+
+    Returns ``(requests, two_steps)``: ``requests`` has a leading axis of 2. ``crouch_start`` is
+    the first footstep's start crouch (``measured_crouch``); every action ends fully crouched.
+    """
+    action = jnp.asarray(action, jnp.int32)
+    step = paper_request(params, jnp.minimum(action, 3))
+    step = jax.tree.map(lambda x: jnp.stack([x, x]), step)
+    turn = turn_requests(params, jnp.where(action == 4, 1.0, -1.0), from_stand=False)
+    is_turn = action >= 4
+    requests = jax.tree.map(lambda a, b: jnp.where(is_turn, b, a), step, turn)
+    crouch = requests.crouch.at[0, 0].set(jnp.asarray(crouch_start, jnp.float32))
+    return requests._replace(crouch=crouch), is_turn
+
+
+def rollout_action(
+    mjx_model, params: GaitParams, gains: BalanceGains, bodies, data, action, n_steps: int
+):
+    """Runs high-level action `action` (traced int32, 0..5, the paper's ids) to completion from
+    `data`. Returns (data, FootstepTrace). Unbatched and pure; vmap/jit outside; n_steps static
+    (= action_steps).
+
+    Actions 0-3 are one footstep (``paper_request``) followed by its end pose held under feedback;
+    4 and 5 are ``turn_requests``' two footsteps, each given half of ``n_steps``. Every footstep
+    is re-based on the measured feet as it starts (``track_feet``), and the first one starts from
+    the measured crouch (``measured_crouch``), so any action may follow any other.
+    """
+    left, right, pelvis, _ = bodies
+    feet = jnp.array([left, right])
+    crouch = measured_crouch(params, data.xpos[pelvis, 2], data.xpos[feet, 2])
+    requests, two_steps = action_requests(params, action, crouch)
+    return _rollout(
+        mjx_model, params, gains, bodies, data, requests, two_steps, n_steps, n_steps // 2
+    )
 
 
 def num_samples(params: GaitParams, dt: float) -> int:
