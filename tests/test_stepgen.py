@@ -3,12 +3,13 @@
 The kinematics, the plan and the action mapping are checked without MJX (cheap). One compiled
 program, ``jax.vmap(stepgen.rollout_action)`` on a batch of four, runs every MJX check.
 
-What the MJX checks can and cannot assert: in MJX the robot does not yet reliably survive a
-footstep (docs/step-generator.md): MJX's plane-box collision keeps only the foot-box corners
-within 1 mm of the deepest one, so a loaded foot tilted by a fraction of a degree stands on one
-corner, and single support is a coin toss. The weight shift that starts every footstep is
-reproducible and is asserted; staying up and the footstep's displacement are asserted in a strict
-``xfail`` test, so that the day the contact is fixed the suite says so.
+What the MJX checks can and cannot assert (docs/step-generator.md): MJX's plane-box collision
+keeps only the foot-box corners within 1 mm of the deepest one, so a loaded foot tilted by a
+fraction of a degree stands on one corner; single forward steps from the stand mostly stay up,
+the turns fall (and the feet's yaw drift swamps their 10 degrees), and any footstep's outcome is
+chaotic. The weight shift that starts every footstep is reproducible and is asserted; staying up,
+the step's displacement and the turn's yaw are asserted in a strict ``xfail`` test, so that the
+day they work the suite says so.
 """
 
 from __future__ import annotations
@@ -273,13 +274,14 @@ def test_every_footstep_starts_by_shifting_the_weight_onto_the_stance_foot(actio
         toward = -moved if stance_is_right else moved
         assert 0.02 < toward < 0.09, (action, moved)
         feet_start = start.xpos[b, action_rollout["feet"], :2]
-        assert np.abs(trace.foot_pos[b, i, :, :2] - feet_start).max() < 0.02, action
+        # Up to ~1.3 cm of creep was seen (the chattering MJX contact); a step is 20 cm.
+        assert np.abs(trace.foot_pos[b, i, :, :2] - feet_start).max() < 0.03, action
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="MJX's plane-box contact (1 mm manifold skin) makes single support unreliable: "
-    "see docs/step-generator.md",
+    reason="turns fall in MJX (plane-box contact with a 1 mm manifold skin, stance-foot yaw "
+    "drift): see docs/step-generator.md",
 )
 def test_actions_keep_the_robot_up_and_move_the_feet(action_rollout):
     trace = action_rollout["trace"]

@@ -45,17 +45,19 @@ Feedback used in MJX, all in ``closed_loop_targets``, at every physics step (5 m
   the hip servos' give under the upper body does not put the swing foot down inside its target.
 
 Status (measured with ``benchmarks/stepgen_actions.py``, docs/step-generator.md): the plan, the
-IK and the action plumbing are tested and exact; in MJX the robot does NOT yet reliably survive a
-footstep. MJX's plane-box collision (``mujoco/mjx/_src/collision_convex.py: plane_convex``) keeps
-only the box corners within 1 mm of the deepest one, so a loaded foot box tilted by more than
-about 0.3 degrees stands on a single corner: the feet chatter even at the ``stand`` keyframe
-(up to 1.5 cm of hop, steps with no contact at all), and in single support the stance foot rocks
-and spins. From the ``stand`` keyframe, actions 0, 4 and 5 fell in every run on the project's
-model and chains survived one footstep in about half the cases, at random. With the foot boxes
-replaced by corner spheres (an experiment in the benchmark, not the project's model) the single
-footsteps 0-3 from the stand stay up (the left foot lands 0.18-0.20 m forward for action 0) but
-the stance foot slides (5-11 cm) and yaws (up to 12 degrees), and turns and second actions
-mostly still fall.
+IK and the action plumbing are tested and exact; in MJX walking is NOT reliable yet. From jittered
+``stand`` states (4 each), actions 0, 1 and 3 stayed up 4/4 (the stepping foot lands 0.17-0.23 m
+forward), action 2 2/4, the turns 4 and 5 0/4; chained second actions stay up about half to all
+of the time (3 after 0: 3/4, 0 after 3: 4/4, 2 after 1: 1/4). Even when up, the stance foot slides
+5-10 cm sideways and the feet yaw 2-15 degrees per footstep, which swamps a turn's 10 degrees.
+The main cause is MJX's plane-box collision (``mujoco/mjx/_src/collision_convex.py:
+plane_convex``): it keeps only the box corners within 1 mm of the deepest one, so a loaded foot
+box tilted by more than about 0.3 degrees stands on a single corner. The feet chatter even at the
+``stand`` keyframe (up to 1.5 cm of hop, steps with no contact at all; MuJoCo C: 0.5 mm), and in
+single support the stance foot rocks, spins and slides. With the foot boxes replaced by corner
+spheres (an experiment in the benchmark, not the project's model) the feet stand still, but the
+slide, the yaw drift and the turns remain: the feedback needs a stance-foot yaw and flatness
+correction as well.
 
 Everything here is pure ``jnp`` on one robot: ``targets_at`` can be jitted and vmapped over
 requests and times. ``trajectory`` needs the phase durations as Python numbers (they fix the
