@@ -390,6 +390,8 @@ def _outcome(**columns):
         "distance": np.full(n, 4.0, np.float32),
         "goal": np.ones((n, 2), np.float32),
         "start_distance": np.full(n, 5.0, np.float32),
+        "dangerous": np.zeros(n, np.int32),
+        "first_action": np.zeros(n, np.uint32),
     }
     return {**base, **columns}
 
@@ -401,8 +403,10 @@ def test_rows_summary_and_table_of_each_ending():
         reached_goal=np.array([False, True, False, False, False]),
         truncated=np.array([False, False, False, True, False]),
         invalid=np.array([False, False, False, False, True]),
+        dangerous=np.array([2, 0, 0, 0, 0], np.int32),
     )
     rows = evaluate.trial_rows(out, period=0.5)
+    assert [r["dangerous_attempts"] for r in rows] == [2, 0, 0, 0, 0]
     assert [r["end"] for r in rows] == ["fell", "goal", "cut", "time limit", "invalid"]
     assert [r["fall_time_s"] for r in rows] == [1.5, None, None, None, None]
     assert rows[4]["final_distance"] is None  # the env zeroes an invalid step's distance
@@ -413,7 +417,7 @@ def test_rows_summary_and_table_of_each_ending():
     table = evaluate.format_table(rows).splitlines()
     assert re.split(r"\s{2,}", table[0].strip()) == HEADERS
     assert re.split(r"\s{2,}", table[1].strip()) == [
-        "0", "no", "0", "yes", "1.50", "3", "4.000", "0.2500", "fell"
+        "0", "no", "2", "yes", "1.50", "3", "4.000", "0.2500", "fell"
     ]  # fmt: skip
     assert re.split(r"\s{2,}", table[5].strip())[6] == "-"
     no_falls = evaluate.summarise(rows[1:])
