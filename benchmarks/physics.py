@@ -11,7 +11,7 @@ gives physics steps/s (batch * steps / seconds), timed after ``block_until_ready
 
 Atlas variants (one piece removed at a time, to find where the time goes):
   full       the scene as shipped: feet + fall geometry touch the floor, visual geoms stripped
-  feet       only the four foot boxes touch the floor
+  feet       only the feet (12 contact spheres) touch the floor
   nocontact  no contacts at all
   visual     as full, but with the visual-only geoms left in (what stripping them saves)
   iter1      as full, with 1 solver iteration and 4 line-search iterations

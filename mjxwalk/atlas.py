@@ -44,7 +44,14 @@ WALKING_JOINT_NAMES: tuple[str, ...] = tuple(
 #: The other 15 joints (neck and arms), held at a nominal pose while walking.
 HELD_JOINT_NAMES: tuple[str, ...] = tuple(n for n in JOINT_NAMES if n not in WALKING_JOINT_NAMES)
 
-FOOT_GEOM_NAMES = ("l_foot_sole", "l_foot_toe", "r_foot_sole", "r_foot_toe")
+#: Each foot touches the floor through six small spheres (``atlas.xml``'s header says why), one
+#: under each corner of its footprint, in the order of ``mjxwalk.env.geometry.FOOT_CORNERS``
+#: (counter-clockwise seen from above, starting at the heel's right corner).
+FOOT_CORNER_NAMES = ("heel_right", "sole_right", "toe_right", "toe_left", "sole_left", "heel_left")
+#: The foot contact geoms: the left foot's six, then the right foot's.
+FOOT_GEOM_NAMES: tuple[str, ...] = tuple(
+    f"{side}_foot_{corner}" for side in "lr" for corner in FOOT_CORNER_NAMES
+)
 
 #: Bits of ``geom_contype``: feet touch the floor under both contact sets, the fall geometry only
 #: under ``"full"``. The floor's conaffinity picks the set.
@@ -68,7 +75,7 @@ def load_spec(contacts: ContactSet = "full", visual: bool = True) -> mujoco.MjSp
 
     Args:
       contacts: which geoms touch the floor: ``"full"`` (feet and fall geometry), ``"feet"``
-        (the four foot boxes only) or ``"none"`` (no contacts at all; for profiling).
+        (the foot contact spheres only) or ``"none"`` (no contacts at all; for profiling).
       visual: keep the visual-only geoms. MJX computes the pose of every geom on every step, so the
         models that MJX steps are built without them; qpos, qvel and ctrl layouts are unchanged.
 
@@ -129,7 +136,7 @@ class Atlas:
     pelvis_site: int
     torso_site: int
     sole_sites: np.ndarray  # (2,) left, right: centre of each footprint, on the sole
-    foot_geoms: np.ndarray  # (4,) l sole, l toe, r sole, r toe
+    foot_geoms: np.ndarray  # (12,) contact spheres: left foot's 6, right's 6 (FOOT_GEOM_NAMES)
     floor_geom: int
     stand_key: int
     stand_qpos: np.ndarray  # (nq,)

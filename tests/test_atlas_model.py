@@ -164,14 +164,10 @@ def test_stand_keyframe_puts_com_inside_support_polygon(mj_model, atlas_tables):
     data = mujoco.MjData(mj_model)
     mujoco.mj_resetDataKeyframe(mj_model, data, atlas_tables.stand_key)
     mujoco.mj_forward(mj_model, data)
-    corners = []
-    for g in atlas_tables.foot_geoms:
-        half = mj_model.geom_size[g]
-        for sx in (-1, 1):
-            for sy in (-1, 1):
-                local = np.array([sx * half[0], sy * half[1], -half[2]])
-                corners.append(data.geom_xpos[g] + data.geom_xmat[g].reshape(3, 3) @ local)
-    corners = np.array(corners)
+    # The feet touch the floor through corner spheres: each one's lowest point is a sole corner.
+    g = atlas_tables.foot_geoms
+    assert np.all(mj_model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE)
+    corners = data.geom_xpos[g] - np.array([0.0, 0.0, 1.0]) * mj_model.geom_size[g, :1]
     # Feet flat on the floor: every sole corner within 2 mm of z = 0.
     assert np.all(np.abs(corners[:, 2]) < 2e-3), corners[:, 2]
     hull = _convex_hull(corners[:, :2])
@@ -183,3 +179,23 @@ def test_stand_keyframe_puts_com_inside_support_polygon(mj_model, atlas_tables):
     np.testing.assert_allclose(
         atlas_tables.stand_ctrl, data.qpos[atlas_tables.qpos_adr], atol=1e-12
     )
+
+
+def test_feet_touch_through_spheres_at_the_footprint_corners(mj_model, atlas_tables):
+    """Each foot's contact spheres hang one radius below the foot-frame ``FOOT_CORNERS``, in that
+    order, so the support polygon and the contact points agree; the boxes are visual only."""
+    from mjxwalk.env import geometry
+
+    g = atlas_tables.foot_geoms.reshape(2, -1)
+    assert g.shape == (2, geometry.NUM_FOOT_CORNERS)
+    for side, foot in enumerate(atlas_tables.foot_bodies):
+        assert np.all(mj_model.geom_bodyid[g[side]] == foot)
+        assert np.all(mj_model.geom_type[g[side]] == mujoco.mjtGeom.mjGEOM_SPHERE)
+        radius = mj_model.geom_size[g[side], 0]
+        assert np.all((radius > 0.001) & (radius < 0.01))
+        bottom = mj_model.geom_pos[g[side]] - radius[:, None] * np.array([0.0, 0.0, 1.0])
+        np.testing.assert_allclose(bottom, geometry.FOOT_CORNERS, atol=1e-9)
+        # Nothing else on the foot collides (the reference's boxes stay only as visual geoms).
+        on_foot = np.flatnonzero(mj_model.geom_bodyid == foot)
+        colliding = on_foot[mj_model.geom_contype[on_foot] != 0]
+        assert sorted(colliding) == sorted(g[side])

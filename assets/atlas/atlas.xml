@@ -19,10 +19,21 @@
   - Collision: the reference has 98 boxes and cylinders, overlapping at q = 0. MJX evaluates every
     candidate geom pair on every step, so its cost grows with the contact count. Here only the floor
     collides with the robot (no self-collision: no pair needed it so far, and Gazebo ran the DRC
-    model without it). Each foot keeps the reference's two boxes (sole 0.227 x 0.133887 x 0.05 and toe
-    plate 0.1 x 0.08 x 0.02, bottoms flush). A fall is caught by one capsule per thigh and shin, a
-    capsule across the pelvis, one box for the torso, a sphere for the head and a sphere per hand:
-    enough for a fall to look like a fall. Arms have no collision geometry.
+    model without it). A fall is caught by one capsule per thigh and shin, a capsule across the
+    pelvis, one box for the torso, a sphere for the head and a sphere per hand: enough for a fall to
+    look like a fall. Arms have no collision geometry.
+  - Feet: the reference's two boxes per foot (sole 0.227 x 0.133887 x 0.05 and toe plate
+    0.1 x 0.08 x 0.02, bottoms flush) are kept only as visual geoms. The foot touches the floor
+    through six spheres of radius 5 mm, one under each corner of the footprint (the sole's four and
+    the toe plate's two front ones; its back corners lie inside the sole), each centred on the
+    corner's x, y and 5 mm above the box bottom, so the sphere's lowest point is the box corner: the
+    sole's bottom and the footprint are where the boxes put them (mjxwalk/env/geometry.py's
+    FOOT_CORNERS lists the same six points, in the same order). Why not the boxes: MJX's plane-box
+    collision (mujoco/mjx/_src/collision_convex.py, plane_convex) keeps only the box corners within
+    1 mm of the deepest one, so a 0.227 m sole tilted by more than about 0.3 degrees stands on one or
+    two corners. In MJX the boxed feet hopped by up to 1.5 cm at the stand keyframe under constant
+    targets and rocked and spun in single support; plane-sphere contact has no such cut-off, so
+    every loaded corner carries its share (docs/step-generator.md has the numbers).
   - Foot geoms have contype 1, the other collision geoms contype 2, and the floor's conaffinity
     chooses which of them it touches (mjxwalk.atlas can switch to feet-only contacts).
   - Visual geometry (group 2, contype = conaffinity = 0) is a rough sketch of the robot's shape, not
@@ -45,7 +56,7 @@
         <geom group="3" contype="2" conaffinity="0" condim="3" friction="0.9 0.005 0.0001"
               rgba="0.8 0.4 0.1 0.4"/>
         <default class="foot">
-          <geom type="box" contype="1" friction="1.5 0.005 0.0001" rgba="0.9 0.2 0.2 0.5"/>
+          <geom type="sphere" size="0.005" contype="1" friction="1.5 0.005 0.0001" rgba="0.9 0.2 0.2 0.5"/>
         </default>
       </default>
       <default class="visual">
@@ -220,8 +231,12 @@
                   <joint name="l_leg_akx" axis="1 0 0" range="-0.8 0.8" actuatorfrcrange="-360 360"/>
                   <inertial pos="0.027 0 -0.067" mass="2.41" diaginertia="0.002 0.007 0.008"/>
                   <site name="l_sole" pos="0.041 0 -0.0741"/>
-                  <geom name="l_foot_sole" class="foot" size="0.1135 0.0669435 0.025" pos="0.023 0 -0.049119"/>
-                  <geom name="l_foot_toe" class="foot" size="0.05 0.04 0.01" pos="0.1225 0 -0.0641"/>
+                  <geom name="l_foot_heel_right" class="foot" pos="-0.0905 -0.0669435 -0.069119"/>
+                  <geom name="l_foot_sole_right" class="foot" pos="0.1365 -0.0669435 -0.069119"/>
+                  <geom name="l_foot_toe_right" class="foot" pos="0.1725 -0.04 -0.0691"/>
+                  <geom name="l_foot_toe_left" class="foot" pos="0.1725 0.04 -0.0691"/>
+                  <geom name="l_foot_sole_left" class="foot" pos="0.1365 0.0669435 -0.069119"/>
+                  <geom name="l_foot_heel_left" class="foot" pos="-0.0905 0.0669435 -0.069119"/>
                   <geom class="visual_dark" type="box" size="0.1135 0.0669435 0.025" pos="0.023 0 -0.049119"/>
                   <geom class="visual_dark" type="box" size="0.05 0.04 0.01" pos="0.1225 0 -0.0641"/>
                 </body>
@@ -257,8 +272,12 @@
                   <joint name="r_leg_akx" axis="1 0 0" range="-0.8 0.8" actuatorfrcrange="-360 360"/>
                   <inertial pos="0.027 0 -0.067" mass="2.41" diaginertia="0.002 0.007 0.008"/>
                   <site name="r_sole" pos="0.041 0 -0.0741"/>
-                  <geom name="r_foot_sole" class="foot" size="0.1135 0.0669435 0.025" pos="0.023 0 -0.049119"/>
-                  <geom name="r_foot_toe" class="foot" size="0.05 0.04 0.01" pos="0.1225 0 -0.0641"/>
+                  <geom name="r_foot_heel_right" class="foot" pos="-0.0905 -0.0669435 -0.069119"/>
+                  <geom name="r_foot_sole_right" class="foot" pos="0.1365 -0.0669435 -0.069119"/>
+                  <geom name="r_foot_toe_right" class="foot" pos="0.1725 -0.04 -0.0691"/>
+                  <geom name="r_foot_toe_left" class="foot" pos="0.1725 0.04 -0.0691"/>
+                  <geom name="r_foot_sole_left" class="foot" pos="0.1365 0.0669435 -0.069119"/>
+                  <geom name="r_foot_heel_left" class="foot" pos="-0.0905 0.0669435 -0.069119"/>
                   <geom class="visual_dark" type="box" size="0.1135 0.0669435 0.025" pos="0.023 0 -0.049119"/>
                   <geom class="visual_dark" type="box" size="0.05 0.04 0.01" pos="0.1225 0 -0.0641"/>
                 </body>

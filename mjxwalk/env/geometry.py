@@ -14,16 +14,21 @@ import numpy as np
 from jax import lax
 
 # --- Atlas foot footprint ------------------------------------------------------------------------
-# From assets/atlas/atlas.xml, body l_foot (r_foot is identical), both boxes of class "foot":
-#   l_foot_sole: half sizes (0.1135, 0.0669435, 0.025) at pos (0.023, 0, -0.049119)
+# From assets/atlas/atlas.xml, body l_foot (r_foot is identical). Each foot touches the floor
+# through six spheres (class "foot", radius 5 mm), one under each corner of the reference's two
+# foot boxes (now visual only), centred on the corner's x, y and one radius above the box bottom,
+# so each sphere's lowest point is exactly one of the corners below:
+#   sole box: half sizes (0.1135, 0.0669435, 0.025) at pos (0.023, 0, -0.049119)
 #     -> x in [0.023 - 0.1135, 0.023 + 0.1135] = [-0.0905, 0.1365], y in +-0.0669435,
 #        bottom face z = -0.049119 - 0.025 = -0.074119.
-#   l_foot_toe: half sizes (0.05, 0.04, 0.01) at pos (0.1225, 0, -0.0641)
+#   toe plate: half sizes (0.05, 0.04, 0.01) at pos (0.1225, 0, -0.0641)
 #     -> x in [0.0725, 0.1725], y in +-0.04, bottom face z = -0.0641 - 0.01 = -0.0741.
-# The toe box's back corners (x = 0.0725) lie inside the sole's rectangle, so the footprint's hull
-# has six corners. The toe's bottom is 19 um above the sole's; each corner keeps its own box's
-# bottom z rather than rounding both to one plane (the difference is far below any contact
-# threshold). The order walks the footprint counter-clockwise seen from above.
+# The toe plate's back corners (x = 0.0725) lie inside the sole's rectangle and have no sphere, so
+# the footprint's hull has six corners, and they are the contact points (mjxwalk.atlas's
+# FOOT_GEOM_NAMES lists the spheres in this order). The toe's bottom is 19 um above the sole's;
+# each corner keeps its own box's bottom z rather than rounding both to one plane (the difference
+# is far below any contact threshold). The order walks the footprint counter-clockwise seen from
+# above.
 _SOLE_Z = -0.049119 - 0.025
 _TOE_Z = -0.0641 - 0.01
 FOOT_CORNERS = np.array(

@@ -102,7 +102,7 @@ def make_sensors(mj_model: mujoco.MjModel, mjx_model: mjx.Model, atlas: Atlas) -
         raise ValueError("every floor contact must have the same condim")
     rows_per_contact = 1 if not len(dims) or dims[0] == 1 else 2 * (int(dims[0]) - 1)
     address = np.asarray(contact.efc_address)
-    foot_geoms = atlas.foot_geoms.reshape(2, -1)  # (l sole, l toe), (r sole, r toe)
+    foot_geoms = atlas.foot_geoms.reshape(2, -1)  # the left foot's 6 spheres, the right's 6
     contact_foot = np.full(len(address), -1)
     for side in (0, 1):
         on_foot = np.isin(geom1, foot_geoms[side]) | np.isin(geom2, foot_geoms[side])

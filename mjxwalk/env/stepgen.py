@@ -645,12 +645,13 @@ def closed_loop_targets(
 
 
 class FootstepTrace(NamedTuple):
-    """Per physics step of ``rollout_footstep`` (leading axis: time)."""
+    """Per physics step of ``rollout_footstep`` and ``rollout_action`` (leading axis: time)."""
 
     pelvis_pos: jax.Array  # (T, 3)
     torso_up_z: jax.Array  # (T,) z of the torso's up axis: cos of its tilt
     foot_pos: jax.Array  # (T, 2, 3)
     ctrl: jax.Array  # (T, 30) the servo targets applied at each step
+    qpos: jax.Array  # (T, nq) the state after each step (for rendering)
 
 
 def _filtered(gains: BalanceGains, dt: float, m: Measurement, vel: jax.Array):
@@ -714,7 +715,7 @@ def _rollout(mjx_model, params, gains, bodies, data, requests, two_steps, n_step
         m, vel = _filtered(gains, dt, measure(mjx_model.body_mass, feet, pelvis, d), vel)
         ctrl, held = closed_loop_targets(params, gains, base, held, t, dt, m)
         d = mjx.step(mjx_model, d.replace(ctrl=ctrl))
-        trace = FootstepTrace(d.xpos[pelvis], d.xmat[torso, 2, 2], d.xpos[feet], ctrl)
+        trace = FootstepTrace(d.xpos[pelvis], d.xmat[torso, 2, 2], d.xpos[feet], ctrl, d.qpos)
         return (d, held, vel), trace
 
     first = jax.tree.map(lambda x: x[0], requests)
