@@ -111,7 +111,7 @@ class Checkpoints:
         """The saved steps, oldest first."""
         return sorted(self._manager.all_steps())
 
-    def restore(self, template: Any, step: int | None = None) -> Any:
+    def restore(self, template: Any, step: int | None = None, *, partial: bool = False) -> Any:
         """Reads a checkpoint back into the structure of ``template``.
 
         Args:
@@ -119,6 +119,9 @@ class Checkpoints:
                 or ``jax.ShapeDtypeStruct`` leaves (e.g. from ``jax.eval_shape``). Only its
                 structure, shapes and dtypes are used.
             step: The step to restore; the newest when None.
+            partial: Read only the leaves ``template`` has (leaves it sets to None, or leaves
+                out, are skipped): evaluation reads the parameters without the replay memory
+                and the env states, which may no longer fit a changed model.
 
         Returns:
             The restored pytree.
@@ -152,7 +155,9 @@ class Checkpoints:
             # orbax from starting reads it would abandon.
             metadata = self._manager.item_metadata(step)
             if metadata is not None:
-                problem = _layout_problem(_stored_tree(metadata), template)
+                problem = _layout_problem(_stored_tree(metadata), template, partial=partial)
+            if problem is None and partial:
+                return self._restore_partial(step, abstract)
             if problem is None:
                 return self._manager.restore(step, args=ocp.args.StandardRestore(abstract))
         except (ValueError, KeyError, TypeError, IndexError, OSError) as err:
@@ -163,6 +168,25 @@ class Checkpoints:
                 f"checkpoint {step} in {self.directory} cannot be restored: {_short_reason(err)}"
             ) from err
         raise UserError(f"checkpoint {step} in {self.directory} cannot be restored: {problem}")
+
+    def _restore_partial(self, step: int, abstract: Any) -> Any:
+        # The standard handler restores whole trees only; the PyTree handler reads the same
+        # files and can skip the leaves the template leaves out.
+        manager = ocp.CheckpointManager(
+            self.directory,
+            options=ocp.CheckpointManagerOptions(read_only=True),
+            item_handlers=ocp.PyTreeCheckpointHandler(),
+        )
+        try:
+            restore_args = ocp.checkpoint_utils.construct_restore_args(abstract)
+            return manager.restore(
+                step,
+                args=ocp.args.PyTreeRestore(
+                    abstract, restore_args=restore_args, partial_restore=True
+                ),
+            )
+        finally:
+            manager.close()
 
     def close(self) -> None:
         """Waits for any background write and releases orbax's threads."""
@@ -218,8 +242,9 @@ def _leaf_layout(leaf: Any) -> str | None:
     return f"{np.dtype(dtype).name}[{','.join(map(str, shape))}]"
 
 
-def _layout_problem(stored: Any, template: Any) -> str | None:
-    """How the stored tree and the template differ in leaves, shapes or dtypes; None if not."""
+def _layout_problem(stored: Any, template: Any, partial: bool = False) -> str | None:
+    """How the stored tree and the template differ in leaves, shapes or dtypes; None if not.
+    With ``partial``, stored leaves the template does not have are no difference."""
     stored_leaves = dict(
         (_leaf_name(path), leaf) for path, leaf in jax.tree_util.tree_flatten_with_path(stored)[0]
     )
@@ -227,10 +252,11 @@ def _layout_problem(stored: Any, template: Any) -> str | None:
         (_leaf_name(path), leaf) for path, leaf in jax.tree_util.tree_flatten_with_path(template)[0]
     )
     problems = [f"{name} is missing from it" for name in sorted(set(wanted) - set(stored_leaves))]
-    problems += [
-        f"it holds {name}, which the state does not have"
-        for name in sorted(set(stored_leaves) - set(wanted))
-    ]
+    if not partial:
+        problems += [
+            f"it holds {name}, which the state does not have"
+            for name in sorted(set(stored_leaves) - set(wanted))
+        ]
     for name in sorted(set(wanted) & set(stored_leaves)):
         want = _leaf_layout(wanted[name])
         have = None if want is None else _leaf_layout(stored_leaves[name])

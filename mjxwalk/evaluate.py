@@ -211,7 +211,10 @@ def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
         # it was written with, so any run's restores here.
         trainer_ = trainer.make_train(cfg, env)
         abstract = jax.eval_shape(trainer_.init, jax.random.PRNGKey(cfg.seed))
-        state = trainer.restore_state(ckpts, abstract, trainer_, cfg, chosen, refill=False)
+        # only the parameters and counters: no replay memory to read, and env states that a
+        # changed model (other contact slots, say) would no longer fit
+        with _quiet_absl():  # the partial read opens a second read-only manager
+            state = trainer.restore_policy(ckpts, abstract, chosen)
     return Policy(trainer=trainer_, params=state.params, step=chosen, updates=int(state.updates))
 
 

@@ -724,6 +724,14 @@ def restore_state(
     return restored
 
 
+def restore_policy(ckpts, abstract: TrainState, step=None) -> TrainState:
+    """The parameters and counters of checkpoint ``step`` (the latest when None), read without
+    the replay memory and the env states (None in the result): what evaluation needs, and
+    readable after a model change that alters the env state's layout."""
+    lean = _strip_empty(abstract.replace(env=None, replay=None))
+    return ckpts.restore(lean, step, partial=True)
+
+
 def make_train(cfg: Config, env: LowLevelEnv | None = None, mesh=None) -> Trainer:
     """The trainer of a resolved config (``mjxwalk.config.resolve``), sharded over ``mesh``
     (``mjxwalk.parallel.make_mesh``) when one is given."""

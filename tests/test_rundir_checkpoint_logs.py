@@ -390,6 +390,27 @@ def test_incompatible_template_is_a_user_error(tmp_path):
             assert message.endswith(f"cannot be restored: {reason}")
 
 
+def test_partial_restore_reads_only_the_template_leaves(tmp_path):
+    directory = tmp_path / "ckpt"
+    _saved(directory, steps=(2,))
+    saved = _state(2)
+    # what evaluation does: the parameters without the (large, model-dependent) buffers
+    fewer = saved.replace(buffers=None)
+    with Checkpoints(directory, read_only=True) as ckpt:
+        back = ckpt.restore(fewer, partial=True)
+        assert back.buffers is None
+        bits = lambda x: np.asarray(x).view(np.uint32)  # noqa: E731  (NaN and -0.0 included)
+        assert np.array_equal(bits(back.inner.weights), bits(saved.inner.weights))
+        assert int(back.step) == 2
+        # a leaf the template has must still fit
+        wider = fewer.replace(inner=fewer.inner.replace(weights=jnp.zeros((3, 5))))
+        with pytest.raises(UserError) as excinfo:
+            ckpt.restore(wider, partial=True)
+        assert _one_line_error(excinfo).endswith(
+            "cannot be restored: inner.weights is float32[3,4] in it but float32[3,5] in the state"
+        )
+
+
 # ---------------------------------------------------------------------------------------------
 # Logs
 
