@@ -37,7 +37,7 @@ from mujoco import mjx
 from mjxwalk import atlas as atlas_lib
 from mjxwalk import sim
 from mjxwalk.config import Config
-from mjxwalk.env import actions, observe, reward
+from mjxwalk.env import actions, episode, observe, reward
 
 
 @struct.dataclass
@@ -387,21 +387,12 @@ class LowLevelEnv:
         features = self.measure(data, state.goal)
         history = jnp.concatenate([directions[None], state.history[:-1]], axis=0)
         obs = observe.low_level_observation(features, history)
-        finite = (
-            jnp.all(jnp.isfinite(data.qpos))
-            & jnp.all(jnp.isfinite(data.qvel))
-            & jnp.all(jnp.isfinite(obs))
-        )
-        fell = features.fallen & finite
-        reached = (features.goal_distance <= env.goal_radius) & finite & ~fell
+        end = episode.outcome(data, obs, features, env.goal_radius, steps, self.max_steps)
+        finite, fell, reached = end.finite, end.fell, end.reached
         terms = self._rewards(
             features, directions, state.prev_directions, time_s, state.start_distance
         )
         rew = jnp.where(finite, reward.scaled_total(terms, fell, cfg), 0.0)
-        terminal = fell | reached
-        truncated = (steps >= self.max_steps) & ~terminal & finite
-        invalid = ~finite
-        done = terminal | truncated | invalid
         episode_return = state.episode_return + rew
 
         key, reset_key = jax.random.split(state.key)
@@ -410,9 +401,9 @@ class LowLevelEnv:
             obs=jnp.where(finite, obs, 0.0),
             final_obs=jnp.where(finite, obs, 0.0),
             reward=rew,
-            terminal=terminal,
-            truncated=truncated,
-            invalid=invalid,
+            terminal=end.terminal,
+            truncated=end.truncated,
+            invalid=end.invalid,
             goal=state.goal,
             start_distance=state.start_distance,
             time=time_s,
@@ -438,16 +429,4 @@ class LowLevelEnv:
             key=key,
         )
         # Auto-reset: a finished env starts its next episode now, so a vmapped batch never waits.
-        # Both branches are computed (the reset costs one mjx.forward against 100 mjx.steps).
-        fresh = self.reset(reset_key)
-        keep_from_step = (
-            "final_obs",
-            "reward",
-            "terminal",
-            "truncated",
-            "invalid",
-            "info",
-            "metrics",
-        )
-        merged = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, stepped)
-        return merged.replace(**{name: getattr(stepped, name) for name in keep_from_step}), trace
+        return episode.auto_reset(stepped, self.reset(reset_key), end.done), trace

@@ -35,7 +35,7 @@ from mujoco import mjx
 
 from mjxwalk import sim
 from mjxwalk.config import Config
-from mjxwalk.env import macro, observe, step_reward, stepgen
+from mjxwalk.env import episode, macro, observe, step_reward, stepgen
 from mjxwalk.env.low_level import EpisodeInfo, LowLevelEnv
 
 #: The metrics every step reports (besides the counters), for the trainer's sums.
@@ -270,13 +270,9 @@ class StepLevelEnv:
         features = self.low.measure(data, state.goal)
         history = macro.push_history(state.history, action)
         obs = self._observe(data, features, history)
-        finite = (
-            jnp.all(jnp.isfinite(data.qpos))
-            & jnp.all(jnp.isfinite(data.qvel))
-            & jnp.all(jnp.isfinite(obs))
-        )
-        fell = features.fallen & finite
-        reached = (features.goal_distance <= env.goal_radius) & finite & ~fell
+        steps = state.steps + 1
+        end = episode.outcome(data, obs, features, env.goal_radius, steps, self.max_steps)
+        finite, fell, reached = end.finite, end.fell, end.reached
         unscaled, turning = step_reward.tiered_reward(
             state.goal_angle,
             features.goal_angle,
@@ -289,11 +285,6 @@ class StepLevelEnv:
             max_advance=max(0.5 * self.gait.step_length, 1e-3),
         )
         rew = jnp.where(finite, self.config.reward.scale * unscaled, 0.0)
-        steps = state.steps + 1
-        terminal = fell | reached
-        truncated = (steps >= self.max_steps) & ~terminal & finite
-        invalid = ~finite
-        done = terminal | truncated | invalid
         episode_return = state.episode_return + rew
         dangerous = state.dangerous + jnp.asarray(attempted_dangerous, jnp.int32)
         key, reset_key = jax.random.split(state.key)
@@ -303,9 +294,9 @@ class StepLevelEnv:
             obs=clean(obs),
             final_obs=clean(obs),
             reward=rew,
-            terminal=terminal,
-            truncated=truncated,
-            invalid=invalid,
+            terminal=end.terminal,
+            truncated=end.truncated,
+            invalid=end.invalid,
             goal=state.goal,
             start_distance=state.start_distance,
             goal_distance=clean(features.goal_distance),
@@ -330,7 +321,4 @@ class StepLevelEnv:
             },
             key=key,
         )
-        fresh = self.reset(reset_key)
-        keep = ("final_obs", "reward", "terminal", "truncated", "invalid", "info", "metrics")
-        merged = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, stepped)
-        return merged.replace(**{name: getattr(stepped, name) for name in keep}), poses
+        return episode.auto_reset(stepped, self.reset(reset_key), end.done), poses
