@@ -1,15 +1,14 @@
-"""The step generator and its leg kinematics: pure-math checks against MuJoCo, and one MJX rollout.
+"""The step generator and its leg kinematics: pure-math checks against MuJoCo, and MJX rollouts.
 
 The kinematics, the plan and the action mapping are checked without MJX (cheap). One compiled
-program, ``jax.vmap(stepgen.rollout_action)`` on a batch of four, runs every MJX check.
-
-What the MJX checks can and cannot assert (docs/step-generator.md): MJX's plane-box collision
-keeps only the foot-box corners within 1 mm of the deepest one, so a loaded foot tilted by a
-fraction of a degree stands on one corner; single forward steps from the stand mostly stay up,
-the turns fall (and the feet's yaw drift swamps their 10 degrees), and any footstep's outcome is
-chaotic. The weight shift that starts every footstep is reproducible and is asserted; staying up,
-the step's displacement and the turn's yaw are asserted in a strict ``xfail`` test, so that the
-day they work the suite says so.
+program runs every MJX check: 12 random legal sequences of six actions from jittered stand states
+(rows 0-5 start with each of the six actions), a ``jax.vmap`` over the sequences of a
+``jax.lax.scan`` of ``stepgen.rollout_action`` over their actions. It asserts the weight shift
+that starts every footstep, that no sequence falls, that a forward step pair advances the pelvis
+by ``step_length`` (+-20%) and that a turn from the stand turns it by ``turn_angle`` (+-3
+degrees). Turns after other actions overshoot (up to 14 degrees): a strict ``xfail``. Twelve
+sequences, not twenty, to keep this file near 90 s on a 2-core CPU; ``benchmarks/stepgen_actions.py
+--random 20`` runs more. docs/step-generator.md has the measurements.
 """
 
 from __future__ import annotations
@@ -218,42 +217,99 @@ def test_action_mapping_follows_the_paper():
 
 # --- MJX ---------------------------------------------------------------------------------------
 
-#: The batch: two forward steps from slightly different starts, and both turns.
-MJX_ACTIONS = (0, 0, 4, 5)
+#: Random legal sequences of six actions, one per robot (never the same leg twice in a row: a
+#: stepping action 0-3 right after one of the same leg, 0/2 left, 1/3 right, is illegal). Rows 0-5
+#: start with actions 0-5 from the stand; rows 0 and 1 open with a forward step pair (0 then 3,
+#: 1 then 2).
+N_SEQUENCES, SEQUENCE_LENGTH = 12, 6
+
+
+def _legal(a: int, b: int) -> bool:
+    return not (a < 4 and b < 4 and a % 2 == b % 2)
+
+
+def _sequences() -> np.ndarray:
+    rng = np.random.default_rng(5)
+    rows = []
+    for i in range(N_SEQUENCES):
+        row = {0: [0, 3], 1: [1, 2]}.get(i, [i] if i < 6 else [])
+        while len(row) < SEQUENCE_LENGTH:
+            a = int(rng.integers(6))
+            if not row or _legal(row[-1], a):
+                row.append(a)
+        rows.append(row)
+    return np.array(rows, np.int32)
+
+
+SEQUENCES = _sequences()
+
+
+def _heading(xmat):
+    return np.degrees(np.arctan2(xmat[..., 1, 0], xmat[..., 0, 0]))
 
 
 @pytest.fixture(scope="session")
 def action_rollout(mj_model, mjx_model, atlas_tables):
-    """``jax.vmap(rollout_action)`` from jittered stand states, compiled once; numpy results."""
+    """Every sequence run through ``rollout_action`` from a jittered stand state, in one compiled
+    program (a vmap over the sequences of a scan over their actions); numpy results.
+
+    ``trace`` is the first action's ``FootstepTrace``; ``per_action`` holds for every action of
+    every sequence the lowest pelvis height and torso up-axis z during it, and the pelvis position
+    and heading (degrees) at its start and end.
+    """
     from mjxwalk import sim
 
     dt = float(mj_model.opt.timestep)
     n_steps = stepgen.action_steps(PARAMS, dt)
     feet = atlas_tables.foot_bodies
-    bodies = (int(feet[0]), int(feet[1]), atlas_tables.pelvis_body, atlas_tables.torso_body)
+    pelvis = atlas_tables.pelvis_body
+    bodies = (int(feet[0]), int(feet[1]), pelvis, atlas_tables.torso_body)
     gains = stepgen.BalanceGains()
     start = sim.perturbed_stand(
-        mj_model, mjx_model, atlas_tables, jax.random.PRNGKey(3), len(MJX_ACTIONS), 0.002
+        mj_model, mjx_model, atlas_tables, jax.random.PRNGKey(3), N_SEQUENCES, 0.002
     )
-    run = jax.jit(
-        jax.vmap(
-            lambda d, a: stepgen.rollout_action(mjx_model, PARAMS, gains, bodies, d, a, n_steps)
-        )
-    )
-    end, trace = run(start, jnp.asarray(MJX_ACTIONS, jnp.int32))
+
+    def chain(data, actions):
+        def one(d, action):
+            end, trace = stepgen.rollout_action(
+                mjx_model, PARAMS, gains, bodies, d, action, n_steps
+            )
+            summary = dict(
+                min_z=trace.pelvis_pos[:, 2].min(),
+                min_up=trace.torso_up_z.min(),
+                pelvis_start=d.xpos[pelvis],
+                pelvis_end=end.xpos[pelvis],
+                rot_start=d.xmat[pelvis],
+                rot_end=end.xmat[pelvis],
+            )
+            return end, (summary, trace)
+
+        end, (summary, traces) = jax.lax.scan(one, data, actions)
+        return end, summary, jax.tree.map(lambda x: x[0], traces)
+
+    _, per_action, trace = jax.jit(jax.vmap(chain))(start, jnp.asarray(SEQUENCES))
     to_np = lambda tree: jax.tree.map(np.asarray, tree)  # noqa: E731
+    per_action = to_np(per_action)
+    per_action["turn"] = _heading(per_action.pop("rot_end")) - _heading(per_action.pop("rot_start"))
+    per_action["turn"] = (per_action["turn"] + 180.0) % 360.0 - 180.0
     return dict(
-        start=to_np(start), end=to_np(end), trace=to_np(trace), n_steps=n_steps, dt=dt, feet=feet
+        start=to_np(start),
+        trace=to_np(trace),
+        per_action=per_action,
+        n_steps=n_steps,
+        dt=dt,
+        feet=feet,
     )
 
 
-def test_actions_run_in_lock_step_and_start_from_the_stand_pose(action_rollout, atlas_tables):
+def test_actions_run_in_lock_step_and_start_from_the_stand_pose(action_rollout, mj_model):
     trace, n = action_rollout["trace"], action_rollout["n_steps"]
-    batch = len(MJX_ACTIONS)
+    batch = N_SEQUENCES
     assert trace.pelvis_pos.shape == (batch, n, 3)
     assert trace.foot_pos.shape == (batch, n, 2, 3)
     assert trace.ctrl.shape == (batch, n, 30)
-    assert np.isfinite(action_rollout["end"].qpos).all()
+    assert trace.qpos.shape == (batch, n, mj_model.nq)
+    assert np.isfinite(trace.qpos).all()
     # Re-based on the measured feet, the first targets are the stand pose, up to what the
     # start jitter (0.002 rad on every joint, a few mm at the feet) asks of the IK (~0.01 rad).
     np.testing.assert_allclose(
@@ -268,36 +324,45 @@ def test_every_footstep_starts_by_shifting_the_weight_onto_the_stance_foot(actio
     i = round(0.6 / dt)
     start = action_rollout["start"]
     pelvis = action_rollout["start"].xpos[:, 1]  # body 1 is the pelvis
-    for b, action in enumerate(MJX_ACTIONS):
-        stance_is_right = action in (0, 4)  # the left foot swings first
+    for b, action in enumerate(SEQUENCES[:, 0]):
+        stance_is_right = action in (0, 2, 4)  # the left foot swings first
         moved = trace.pelvis_pos[b, i, 1] - pelvis[b, 1]
         toward = -moved if stance_is_right else moved
         assert 0.02 < toward < 0.09, (action, moved)
         feet_start = start.xpos[b, action_rollout["feet"], :2]
-        # Up to ~1.3 cm of creep was seen (the chattering MJX contact); a step is 20 cm.
-        assert np.abs(trace.foot_pos[b, i, :, :2] - feet_start).max() < 0.03, action
+        # The feet stay within a few mm (corner-sphere contact); a step is 20 cm.
+        assert np.abs(trace.foot_pos[b, i, :, :2] - feet_start).max() < 0.01, action
+
+
+def test_random_legal_action_sequences_keep_the_robot_up(action_rollout):
+    per = action_rollout["per_action"]
+    tilt = np.degrees(np.arccos(np.clip(per["min_up"], -1.0, 1.0)))
+    fell = (per["min_z"] < 0.6) | (tilt > 30.0)
+    assert not fell.any(), [SEQUENCES[b].tolist() for b in np.flatnonzero(fell.any(axis=1))]
+
+
+def test_a_step_pair_advances_by_step_length_and_a_turn_turns_by_turn_angle(action_rollout):
+    per = action_rollout["per_action"]
+    start, end = per["pelvis_start"], per["pelvis_end"]
+    for b in (0, 1):  # 0 then 3, 1 then 2, from the stand
+        advance = end[b, 1, 0] - start[b, 0, 0]
+        assert advance == pytest.approx(PARAMS.step_length, rel=0.2), SEQUENCES[b]
+        assert abs(end[b, 1, 1] - start[b, 0, 1]) < 0.05  # and keeps to its line
+    # The turns from the stand (rows 4 and 5 open with them).
+    turn_deg = math.degrees(PARAMS.turn_angle)
+    assert per["turn"][4, 0] == pytest.approx(turn_deg, abs=3.0)
+    assert per["turn"][5, 0] == pytest.approx(-turn_deg, abs=3.0)
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="turns fall in MJX (plane-box contact with a 1 mm manifold skin, stance-foot yaw "
-    "drift): see docs/step-generator.md",
+    reason="a turn after another action overshoots by up to 4 degrees (the stance foot and the "
+    "pelvis twist in the turn's direction): see docs/step-generator.md",
 )
-def test_actions_keep_the_robot_up_and_move_the_feet(action_rollout):
-    trace = action_rollout["trace"]
-    start, end, feet = action_rollout["start"], action_rollout["end"], action_rollout["feet"]
-    tilt = np.degrees(np.arccos(np.clip(trace.torso_up_z, -1.0, 1.0)))
-    assert (trace.pelvis_pos[..., 2].min(axis=1) > 0.6).all()
-    assert (tilt.max(axis=1) < 30.0).all()
-    moved = end.xpos[:, feet] - start.xpos[:, feet]
-    yaw = lambda m: np.degrees(np.arctan2(m[..., 1, 0], m[..., 0, 0]))  # noqa: E731
-    turned = yaw(end.xmat[:, feet]) - yaw(start.xmat[:, feet])
-    for b, action in enumerate(MJX_ACTIONS):
-        if action == 0:
-            # Left foot forward by step_length; 5 cm covers the landing error that the
-            # touchdown re-basing accepts.
-            assert moved[b, 0, 0] == pytest.approx(PARAMS.step_length, abs=0.05)
-            assert abs(moved[b, 1, 0]) < 0.05
-        else:
-            sign = 1.0 if action == 4 else -1.0
-            np.testing.assert_allclose(turned[b], sign * math.degrees(PARAMS.turn_angle), atol=4)
+def test_every_turn_turns_by_turn_angle(action_rollout):
+    per = action_rollout["per_action"]
+    turn_deg = math.degrees(PARAMS.turn_angle)
+    for action, sign in ((4, 1.0), (5, -1.0)):
+        turns = per["turn"][np.equal(SEQUENCES, action)]
+        assert len(turns) > 4
+        np.testing.assert_allclose(turns, sign * turn_deg, atol=3.0, err_msg=f"action {action}")

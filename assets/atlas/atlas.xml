@@ -34,6 +34,13 @@
     two corners. In MJX the boxed feet hopped by up to 1.5 cm at the stand keyframe under constant
     targets and rocked and spun in single support; plane-sphere contact has no such cut-off, so
     every loaded corner carries its share (docs/step-generator.md has the numbers).
+  - Foot contact: solref 0.01 2 (time constant 10 ms, the least MuJoCo allows at the 5 ms step,
+    damping ratio 2; the default is 0.02 1), given priority over the floor's. MuJoCo's stiffness
+    goes as 1 / (time constant * damping ratio)^2, so this is the default stiffness with twice
+    its damping: an overdamped contact. With the default, in MJX the loaded stance foot bounced
+    and rocked on its corners and the robot slid and spun over it in single support (feet yawing
+    up to 17 degrees per footstep); 0.01 1 (four times stiffer) made the feet chatter at the stand
+    keyframe (5 mm hop) and 0.015 1 was no better. docs/step-generator.md has the numbers.
   - Foot geoms have contype 1, the other collision geoms contype 2, and the floor's conaffinity
     chooses which of them it touches (mjxwalk.atlas can switch to feet-only contacts).
   - Visual geometry (group 2, contype = conaffinity = 0) is a rough sketch of the robot's shape, not
@@ -56,7 +63,9 @@
         <geom group="3" contype="2" conaffinity="0" condim="3" friction="0.9 0.005 0.0001"
               rgba="0.8 0.4 0.1 0.4"/>
         <default class="foot">
-          <geom type="sphere" size="0.005" contype="1" friction="1.5 0.005 0.0001" rgba="0.9 0.2 0.2 0.5"/>
+          <!-- priority 1: the foot's friction and contact softness rule over the floor's. -->
+          <geom type="sphere" size="0.005" contype="1" priority="1" friction="1.5 0.005 0.0001"
+                solref="0.01 2" rgba="0.9 0.2 0.2 0.5"/>
         </default>
       </default>
       <default class="visual">
