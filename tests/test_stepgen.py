@@ -356,8 +356,8 @@ def test_a_step_pair_advances_by_step_length_and_a_turn_turns_by_turn_angle(acti
 
 @pytest.mark.xfail(
     strict=True,
-    reason="a turn after another action overshoots by up to 4 degrees (the stance foot and the "
-    "pelvis twist in the turn's direction): see docs/step-generator.md",
+    reason="a turn after another action overshoots by up to 4 degrees (both feet twist on the "
+    "floor in the turn's direction): see docs/step-generator.md",
 )
 def test_every_turn_turns_by_turn_angle(action_rollout):
     per = action_rollout["per_action"]

@@ -44,20 +44,15 @@ Feedback used in MJX, all in ``closed_loop_targets``, at every physics step (5 m
 - ``level_pelvis``: stance-hip roll and pitch corrections against the measured pelvis tilt, so
   the hip servos' give under the upper body does not put the swing foot down inside its target.
 
-Status (measured with ``benchmarks/stepgen_actions.py``, docs/step-generator.md): the plan, the
-IK and the action plumbing are tested and exact; in MJX walking is NOT reliable yet. From jittered
-``stand`` states (4 each), actions 0, 1 and 3 stayed up 4/4 (the stepping foot lands 0.17-0.23 m
-forward), action 2 2/4, the turns 4 and 5 0/4; chained second actions stay up about half to all
-of the time (3 after 0: 3/4, 0 after 3: 4/4, 2 after 1: 1/4). Even when up, the stance foot slides
-5-10 cm sideways and the feet yaw 2-15 degrees per footstep, which swamps a turn's 10 degrees.
-The main cause is MJX's plane-box collision (``mujoco/mjx/_src/collision_convex.py:
-plane_convex``): it keeps only the box corners within 1 mm of the deepest one, so a loaded foot
-box tilted by more than about 0.3 degrees stands on a single corner. The feet chatter even at the
-``stand`` keyframe (up to 1.5 cm of hop, steps with no contact at all; MuJoCo C: 0.5 mm), and in
-single support the stance foot rocks, spins and slides. With the foot boxes replaced by corner
-spheres (an experiment in the benchmark, not the project's model) the feet stand still, but the
-slide, the yaw drift and the turns remain: the feedback needs a stance-foot yaw and flatness
-correction as well.
+Status (measured with ``benchmarks/stepgen_actions.py``, docs/step-generator.md): the plan, the IK
+and the action plumbing are tested and exact, and in MJX the actions walk: 20 of 20 random legal
+sequences of six actions from jittered ``stand`` states stayed up, a forward step pair (0 then 3)
+advances the pelvis 0.19 m. The turns overshoot (9.5 to 13.9 degrees either way instead of 10):
+both feet twist on the floor by 1-3 degrees per footstep in the swing's direction. What made it
+work is the foot contact (``assets/atlas/atlas.xml``): corner spheres instead of the sole boxes,
+whose MJX plane-box collision keeps only the corners within 1 mm of the deepest one (a tilted foot
+stood on one corner), and an overdamped contact (``solref 0.01 2``), without which the stance foot
+bounced, spun and slid in single support.
 
 Everything here is pure ``jnp`` on one robot: ``targets_at`` can be jitted and vmapped over
 requests and times. ``trajectory`` needs the phase durations as Python numbers (they fix the
@@ -470,9 +465,9 @@ class BalanceGains:
       pelvis: gain of ``level_pelvis`` (rad of stance-hip correction per rad of pelvis tilt).
       vel_filter: time constant (s) of the first-order low-pass filter that ``rollout_footstep``
         and ``rollout_action`` put on the measured CoM velocity before ``balance_shift`` sees it.
-        MJX's foot contacts chatter (the feet bounce by up to a centimetre even at the ``stand``
-        keyframe under constant targets), and the raw velocity carries that chatter into the
-        servo targets.
+        It was needed while MJX's box-foot contacts chattered (the feet bounced by up to 1.5 cm at
+        the ``stand`` keyframe under constant targets); with the corner-sphere feet it is kept
+        against the remaining contact noise in the raw velocity.
     """
 
     com_kp: float = 2.0
