@@ -376,7 +376,7 @@ class Trainer:
         """
         act_key, explore_key = jax.random.split(key)
         action, _, _ = self.greedy(params, env_state.obs, act_key)
-        explored = jnp.zeros(self.num_envs_of(env_state), bool)
+        explored = jnp.zeros(env_state.obs.shape[0], bool)
         if explore_on:
             explore_keys = jax.random.split(explore_key, explored.shape[0])
             action, explored = jax.vmap(self.explorer, in_axes=(0, 0, None, 0))(
@@ -388,10 +388,6 @@ class Trainer:
             safe, _, _ = self.greedy(params, env_state.obs, act_key, allowed)
             action = jnp.where(attempted, safe, action)
         return action, explored, attempted
-
-    @staticmethod
-    def num_envs_of(env_state) -> int:
-        return env_state.obs.shape[0]
 
     def update_step(self, params, opt_state, target_params, batch: Transition, key: jax.Array):
         """One TD update on a minibatch (Eq. 5-7). Returns the new params and optimiser state

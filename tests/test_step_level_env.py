@@ -13,12 +13,13 @@ import pytest
 
 from mjxwalk import config as config_lib
 from mjxwalk.env import macro, step_reward
-from mjxwalk.env.step_level import StepLevelEnv, high_level_layout, layout_slices
+from mjxwalk.env.observe import slices_of
+from mjxwalk.env.step_level import StepLevelEnv, high_level_layout
 
 from .conftest import REPO
 
 TINY_HIGH = REPO / "tests" / "data" / "tiny_high.yaml"
-SLICES = layout_slices(high_level_layout())
+SLICES = slices_of(high_level_layout())
 
 
 @pytest.fixture(scope="session")

@@ -278,10 +278,12 @@ class LowLevelEnv:
 
     # --- the API ------------------------------------------------------------------------------
 
-    def reset(self, key: jax.Array) -> EnvState:
-        """A new episode: ``stand`` with every joint jittered by up to ``sim.joint_noise``, the
-        stand servo targets, and a fresh goal."""
-        t, h = self.tables, self.config.env.history
+    def start(self, key: jax.Array):
+        """An episode's start, shared with the high and mixed levels: ``stand`` with every joint
+        jittered by up to ``sim.joint_noise``, the stand servo targets, and a fresh goal.
+
+        Returns ``(key, data, goal, features)``, ``key`` the one the new state keeps."""
+        t = self.tables
         key, pose_key, goal_key = jax.random.split(key, 3)
         data = sim.jittered_state(
             self.mjx_model,
@@ -292,9 +294,13 @@ class LowLevelEnv:
             pose_key,
             self.config.sim.joint_noise,
         )
-        start_xy = data.xpos[self.atlas.pelvis_body, :2]
-        goal = self.sample_goal(goal_key, start_xy)
-        features = self.measure(data, goal)
+        goal = self.sample_goal(goal_key, data.xpos[self.atlas.pelvis_body, :2])
+        return key, data, goal, self.measure(data, goal)
+
+    def reset(self, key: jax.Array) -> EnvState:
+        """A new episode (``start``) with an empty action history."""
+        h = self.config.env.history
+        key, data, goal, features = self.start(key)
         history = jnp.zeros((h, actions.NUM_JOINTS), jnp.float32)
         obs = observe.low_level_observation(features, history)
         zero_f, zero_i, false = jnp.float32(0), jnp.int32(0), jnp.bool_(False)

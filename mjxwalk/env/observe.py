@@ -58,13 +58,18 @@ def low_level_layout(history: int) -> tuple[tuple[str, int], ...]:
     )
 
 
-def low_level_slices(history: int) -> dict[str, slice]:
-    """The name of every slice of the low-level state vector, with its position."""
+def slices_of(layout: tuple[tuple[str, int], ...]) -> dict[str, slice]:
+    """The name of every slice of a state vector's ``(name, size)`` layout, with its position."""
     out, start = {}, 0
-    for name, size in low_level_layout(history):
+    for name, size in layout:
         out[name] = slice(start, start + size)
         start += size
     return out
+
+
+def low_level_slices(history: int) -> dict[str, slice]:
+    """The name of every slice of the low-level state vector, with its position."""
+    return slices_of(low_level_layout(history))
 
 
 def low_level_size(history: int) -> int:

@@ -33,7 +33,6 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from mjxwalk import sim
 from mjxwalk.config import Config
 from mjxwalk.env import episode, macro, observe, step_reward, stepgen
 from mjxwalk.env.low_level import EpisodeInfo, LowLevelEnv
@@ -57,14 +56,6 @@ def mixed_level_layout() -> tuple[tuple[str, int], ...]:
     """The mixed-level state vector: the low level's, with the macro-action history."""
     low = observe.low_level_layout(0)[:-1]  # drop the (empty) low-level history
     return (*low, ("action_history", macro.HISTORY * macro.NUM_ACTIONS))
-
-
-def layout_slices(layout) -> dict[str, slice]:
-    out, start = {}, 0
-    for name, size in layout:
-        out[name] = slice(start, start + size)
-        start += size
-    return out
 
 
 def gait_params(cfg: Config) -> stepgen.GaitParams:
@@ -137,7 +128,7 @@ class StepLevelEnv:
         a = self.atlas
         self.bodies = (int(a.foot_bodies[0]), int(a.foot_bodies[1]), a.pelvis_body, a.torso_body)
         self.layout = high_level_layout() if config.phase == "high_level" else mixed_level_layout()
-        self.slices = layout_slices(self.layout)
+        self.slices = observe.slices_of(self.layout)
         self.observation_size = sum(size for _, size in self.layout)
         self.reward_metrics = REWARD_METRICS
 
@@ -185,19 +176,7 @@ class StepLevelEnv:
 
     def reset(self, key: jax.Array) -> StepEnvState:
         """A new episode: the jittered ``stand`` pose and a fresh goal, as at the low level."""
-        t = self.low.tables
-        key, pose_key, goal_key = jax.random.split(key, 3)
-        data = sim.jittered_state(
-            self.mjx_model,
-            jnp.asarray(t.stand_qpos),
-            jnp.asarray(t.stand_ctrl),
-            t.qpos_adr,
-            jnp.asarray(t.joint_range),
-            pose_key,
-            self.config.sim.joint_noise,
-        )
-        goal = self.low.sample_goal(goal_key, data.xpos[self.atlas.pelvis_body, :2])
-        features = self.low.measure(data, goal)
+        key, data, goal, features = self.low.start(key)
         history = jnp.full(macro.HISTORY, macro.NO_ACTION, jnp.int32)
         obs = self._observe(data, features, history)
         zero_f, zero_i, false = jnp.float32(0), jnp.int32(0), jnp.bool_(False)
