@@ -149,6 +149,9 @@ class Checkpoints:
                 f"{_ITEM}/ is missing"
             )
         abstract = jax.tree.map(_abstract_leaf, template)
+        # Before the restore, not after it fails: the abandoned reads can report while the
+        # failure is still unwinding through orbax.
+        _silence_abandoned_reads()
         problem = None
         try:
             # Comparing against the stored metadata first names the leaf that differs, and keeps
@@ -163,7 +166,6 @@ class Checkpoints:
         except (ValueError, KeyError, TypeError, IndexError, OSError) as err:
             # JSON and tensorstore read errors are ValueErrors, missing files OSErrors, and a
             # structure that does not match raises ValueError or KeyError.
-            _silence_abandoned_reads()
             raise UserError(
                 f"checkpoint {step} in {self.directory} cannot be restored: {_short_reason(err)}"
             ) from err
@@ -274,8 +276,9 @@ def _silence_abandoned_reads() -> None:
     When one array of a checkpoint fails to read, orbax stops waiting and closes its event loop
     while tensorstore is still reading the other arrays. Each of those reads then reports
     ``RuntimeError('Event loop is closed')`` through ``sys.unraisablehook``, which prints a
-    traceback after the user's one-line error. Only that exact error is dropped; anything else
-    still reaches the previous hook.
+    traceback around the user's one-line error, even before orbax re-raises, so this is installed
+    before every restore. Only that exact error is dropped; anything else still reaches the
+    previous hook.
     """
     previous = sys.unraisablehook
     if getattr(previous, "_mjxwalk_silences_abandoned_reads", False):

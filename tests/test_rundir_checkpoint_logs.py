@@ -12,6 +12,7 @@ import signal
 import struct
 import sys
 import time
+import types
 from pathlib import Path
 
 import jax
@@ -366,6 +367,35 @@ def test_corrupted_checkpoint_is_a_user_error(tmp_path, damage):
     assert message.startswith(f"checkpoint 1 in {directory} cannot be restored: ")
     assert len(message) < 300 and "tensorstore_spec" not in message
     gc.collect()  # so orbax's leftovers are reported (and filtered) here, not in a later test
+
+
+def test_reads_abandoned_by_a_failed_restore_stay_quiet(tmp_path, monkeypatch):
+    # The abandoned reads report "Event loop is closed" while the failure is still inside orbax
+    # (seen on CI), so the silencing must already be in place when the restore starts. Simulate
+    # that order: report from inside the restore, then fail.
+    reported = []
+    monkeypatch.setattr(sys, "unraisablehook", reported.append)
+    directory = tmp_path / "ckpt"
+    _saved(directory, steps=(1,))
+
+    def abandoned_reads_then_failure(*args, **kwargs):
+        for error in (RuntimeError("Event loop is closed"), RuntimeError("something else")):
+            sys.unraisablehook(
+                types.SimpleNamespace(
+                    exc_type=type(error),
+                    exc_value=error,
+                    exc_traceback=None,
+                    err_msg=None,
+                    object=None,
+                )
+            )
+        raise ValueError("OUT_OF_RANGE: Error reading")
+
+    with Checkpoints(directory) as ckpt, pytest.raises(UserError) as excinfo:
+        monkeypatch.setattr(ckpt._manager, "restore", abandoned_reads_then_failure)
+        ckpt.restore(_state(0))
+    assert _one_line_error(excinfo).endswith("cannot be restored: OUT_OF_RANGE: Error reading")
+    assert [str(u.exc_value) for u in reported] == ["something else"]
 
 
 def test_incompatible_template_is_a_user_error(tmp_path):
