@@ -344,6 +344,35 @@ class StepsConfig:
             )
 
 
+SHAPING_PER = ("episode", "step")
+
+
+@dataclasses.dataclass(frozen=True)
+class ShapingConfig:
+    """Shaping (Sec. 3.6.4, ``mjxwalk.shaping``): step-generator demonstrations, converted to
+    low-level actions, replace the network's action in some episodes or steps. Low level only."""
+
+    enabled: bool = False
+    probability: float = 0.5  # chance that an episode (or a step, with per: step) is shaped
+    per: str = "episode"  # episode: one coin per episode; step: one per step
+    mutation: float = 0.05  # per-joint chance that a shaped action's choice is redrawn at random
+    demos: int = 16  # demonstrations recorded, each toward its own goal
+    demo_actions: int = 12  # step-generator actions per demonstration (6.4 s each)
+    # where the demonstration set lives: empty for demos.npz in the run folder, recorded there
+    # when missing; or the path of a file ``python -m mjxwalk.demos`` wrote for this config
+    demo_file: str = ""
+
+    def validate(self, where: str) -> None:
+        _check_range(where, "probability", self.probability, 0.0, 1.0)
+        _check_range(where, "mutation", self.mutation, 0.0, 1.0)
+        if self.per not in SHAPING_PER:
+            raise ConfigError(f"{where}.per must be one of {list(SHAPING_PER)}, got {self.per!r}")
+        if not 1 <= self.demos <= 65536:
+            raise ConfigError(f"{where}.demos must be in [1, 65536], got {self.demos}")
+        if not 1 <= self.demo_actions <= 1000:
+            raise ConfigError(f"{where}.demo_actions must be in [1, 1000], got {self.demo_actions}")
+
+
 @dataclasses.dataclass(frozen=True)
 class Config:
     """A whole run."""
@@ -357,6 +386,7 @@ class Config:
     train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
     gait: GaitConfig = dataclasses.field(default_factory=GaitConfig)
     steps: StepsConfig = dataclasses.field(default_factory=StepsConfig)
+    shaping: ShapingConfig = dataclasses.field(default_factory=ShapingConfig)
 
     def validate(self, where: str = "config") -> None:
         if self.phase not in PHASES:
@@ -365,6 +395,10 @@ class Config:
             value = getattr(self, field.name)
             if dataclasses.is_dataclass(value):
                 value.validate(f"{where}.{field.name}")
+        if self.shaping.enabled and self.phase != "low_level":
+            raise ConfigError(
+                f"{where}.shaping.enabled is for the low level only (phase is {self.phase})"
+            )
 
 
 def _coerce(value: Any, annotation: Any, where: str) -> Any:

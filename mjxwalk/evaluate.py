@@ -274,7 +274,8 @@ def make_rollout(trainer, num_trials: int, max_steps: int, every: int):
         def body(carry):
             t, state, outcome, trace, first_action = carry
             key = jax.random.fold_in(act_key, t)
-            action, _, attempted = trainer.act(params, state, key, t, explore_on=False)
+            acted = trainer.act(params, state, key, t, explore_on=False)
+            action, attempted = acted.action, acted.attempted
             state, qpos = jax.vmap(lambda s, a, d: env.step_traced(s, a, every, d))(
                 state, action, attempted
             )

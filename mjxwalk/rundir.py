@@ -60,6 +60,11 @@ class RunDir:
     def tb_dir(self) -> Path:
         return self.root / "tb"
 
+    @property
+    def demos_path(self) -> Path:
+        """The shaping demonstrations (``mjxwalk.shaping.demo_set``), when the run shapes."""
+        return self.root / "demos.npz"
+
 
 def default_run_dir(
     phase: str, seed: int, now: datetime.datetime | None = None, *, base: str | Path = "runs"

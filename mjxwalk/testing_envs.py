@@ -31,6 +31,7 @@ class PointInfo:
     reached_goal: jax.Array
     distance: jax.Array
     dangerous: jax.Array
+    weight_shifted: jax.Array  # always False: a point has no feet
 
 
 @struct.dataclass
@@ -88,7 +89,7 @@ class PointEnv:
             terminal=no,
             truncated=no,
             invalid=no,
-            info=PointInfo(zi, zf, no, no, jnp.linalg.norm(goal), zi),
+            info=PointInfo(zi, zf, no, no, jnp.linalg.norm(goal), zi, no),
             metrics={name: zf for name in self.reward_metrics},
             key=key,
         )
@@ -118,7 +119,9 @@ class PointEnv:
         dangerous_count = state.dangerous_count + attempted.astype(jnp.int32)
         episode_return = state.episode_return + reward
         obs = self._obs(pos, state.goal, action)
-        info = PointInfo(steps, episode_return, fell, reached, distance, dangerous_count)
+        info = PointInfo(
+            steps, episode_return, fell, reached, distance, dangerous_count, jnp.bool_(False)
+        )
         stepped = state.replace(
             pos=pos,
             last_action=jnp.asarray(action, jnp.int32),

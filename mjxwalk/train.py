@@ -174,7 +174,8 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
         f" run folder {run.root}"
     )
     env = make_env(cfg) if make_env is not None else None
-    trainer_ = trainer.make_train(cfg, env, mesh=mesh)
+    shaping = _shaping(cfg, run, env, say) if cfg.shaping.enabled else None
+    trainer_ = trainer.make_train(cfg, env, mesh=mesh, shaping=shaping)
     ckpts = None
     if writer:
         ckpts = checkpoint.Checkpoints(run.checkpoints_dir, keep=t.keep_checkpoints)
@@ -246,6 +247,34 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
         if closer is not None:
             closer.close()
     return 0
+
+
+def _shaping(cfg, run, env, say):
+    """The shaping explorer of the run: its demonstration set is read from ``shaping.demo_file``,
+    or from the run folder's ``demos.npz``, which is recorded first when it is missing."""
+    import jax.numpy as jnp
+
+    from mjxwalk import parallel
+    from mjxwalk.shaping import demo_set
+    from mjxwalk.shaping.explorer import Shaping
+
+    s = cfg.shaping
+    path = Path(s.demo_file) if s.demo_file else run.demos_path
+    if path.is_file() or s.demo_file:
+        demos = demo_set.load(path, cfg)
+        say(f"shaping with the {len(demos.codes)} demonstrations of {path}")
+    else:
+        demos = demo_set.build(cfg, say)
+        if parallel.is_writer():
+            demo_set.save(path, demos)
+            say(f"  saved as {path}")
+    return Shaping(
+        codes=jnp.asarray(demos.codes),
+        goals=jnp.asarray(demos.goals),
+        probability=s.probability,
+        per=s.per,
+        mutation=s.mutation,
+    )
 
 
 def chunk_record(trainer_, state, out, seconds: float) -> dict:

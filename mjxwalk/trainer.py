@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -45,6 +46,18 @@ class Transition:
     reward: jax.Array  # () scaled reward
     next_obs: jax.Array  # (D,) the state reached, before any auto-reset
     terminal: jax.Array  # () bool: no bootstrap (fell or reached the goal)
+    shaped: jax.Array  # () bool: the action came from a shaping demonstration (Sec. 3.6.4)
+
+
+class Acted(NamedTuple):
+    """``Trainer.act``'s choice for a batch of envs, and where it came from."""
+
+    action: jax.Array
+    explored: jax.Array  # bool: not the greedy action, by the explorer's or shaping's choice
+    attempted: jax.Array  # bool: the safeguard judged the chosen action dangerous
+    shaped: jax.Array  # bool: a shaping demonstration's action (possibly mutated)
+    demo_match: jax.Array  # bool: on a shaped step, the greedy action equals the demonstration's
+    demo_joint_match: jax.Array  # float32: on a shaped step, the fraction of joints that agree
 
 
 @struct.dataclass
@@ -64,7 +77,9 @@ class TrainState:
     coverage: jax.Array  # uint8 (3**15,) at the low level: 1 for each action taken at least once
 
 
-def make_transition(before: EnvState, action: jax.Array, after: EnvState) -> Transition:
+def make_transition(
+    before: EnvState, action: jax.Array, after: EnvState, shaped: jax.Array | None = None
+) -> Transition:
     """The transition of one step. ``next_obs`` is the observation the step reached
     (``final_obs``), never the next episode's first one, so a time-limit truncation bootstraps
     from where the robot really was; only ``terminal`` (fell or reached the goal) stops the
@@ -75,6 +90,7 @@ def make_transition(before: EnvState, action: jax.Array, after: EnvState) -> Tra
         reward=after.reward,
         next_obs=after.final_obs,
         terminal=after.terminal,
+        shaped=jnp.zeros_like(after.terminal) if shaped is None else shaped,
     )
 
 
@@ -155,6 +171,10 @@ class ChunkSums:
     invalid_action_fields: jax.Array
     dangerous: jax.Array  # actions the safeguard judged dangerous (replaced under safe mode)
     explored: jax.Array
+    shaped: jax.Array  # transitions whose action came from a demonstration
+    shaped_reward: jax.Array  # their summed reward (valid ones)
+    demo_match: jax.Array  # shaped steps whose greedy action equals the demonstration's
+    demo_joint_match: jax.Array  # their summed fraction of agreeing joints
     reward: jax.Array
     terms: dict
     episodes: jax.Array
@@ -162,6 +182,7 @@ class ChunkSums:
     falls: jax.Array
     fall_actions: jax.Array
     goals: jax.Array
+    weight_shifts: jax.Array  # finished episodes that reached the weight-shift milestone
 
 
 @struct.dataclass
@@ -176,6 +197,7 @@ class EpisodeSample:
     distance: jax.Array
     truncated: jax.Array
     dangerous: jax.Array
+    weight_shifted: jax.Array
 
 
 def make_env(cfg: Config, mj_model=None, mjx_model=None):
@@ -195,7 +217,7 @@ class Trainer:
     functions with ``jit_init`` and ``jit_chunk``. Without one, nothing is sharded.
     """
 
-    def __init__(self, cfg: Config, env=None, mesh=None):
+    def __init__(self, cfg: Config, env=None, mesh=None, shaping=None):
         if cfg.env.num_envs == "auto":
             raise ValueError("resolve the config (mjxwalk.config.resolve) before make_train")
         self.cfg = cfg
@@ -226,6 +248,10 @@ class Trainer:
             self.explorer = explore.make_epsilon_greedy(
                 t.epsilon_start, t.epsilon_end, t.epsilon_decay_updates, self.space.random
             )
+        # mjxwalk.shaping.explorer.Shaping, or None: overrides the explorer's action when it fires
+        self.shaping = shaping
+        if shaping is not None and not low:
+            raise ValueError("shaping is for the low level only")
         self.updates_per_chunk_max = t.iterations_per_chunk * (
             self.num_envs if t.mode == "paper" else t.updates_per_iteration
         )
@@ -321,6 +347,7 @@ class Trainer:
             reward=jnp.float32(0),
             next_obs=dummy_obs,
             terminal=jnp.bool_(False),
+            shaped=jnp.bool_(False),
         )
         t = self.cfg.train
         capacity = t.replay_capacity if t.mode == "replay" else 1
@@ -369,25 +396,38 @@ class Trainer:
     def act(self, params, env_state, key: jax.Array, updates: jax.Array, explore_on: bool = True):
         """Actions for a batch of envs: greedy, then the explorer, then the safeguard.
 
-        Returns ``(action, explored, attempted_dangerous)``. The safeguard judges the action the
-        greedy selection and the explorer settled on; with ``steps.safe_mode`` a dangerous one
-        is replaced by the best safe action by Q (Sec. 3.3.2.7, 4.2). Either way the attempt is
+        Returns an ``Acted``. With shaping, a shaped env takes the demonstration's action
+        instead of the explorer's (Sec. 3.6.4); the greedy action is compared with the
+        unmutated demonstration's there, the paper's "learned actions were repeated" (Sec. 4.4).
+        The safeguard judges the action settled on; with ``steps.safe_mode`` a dangerous one is
+        replaced by the best safe action by Q (Sec. 3.3.2.7, 4.2). Either way the attempt is
         returned, so that the env counts it.
         """
-        act_key, explore_key = jax.random.split(key)
-        action, _, _ = self.greedy(params, env_state.obs, act_key)
-        explored = jnp.zeros(env_state.obs.shape[0], bool)
+        act_key, explore_key, shape_key = jax.random.split(key, 3)
+        greedy, _, _ = self.greedy(params, env_state.obs, act_key)
+        n = env_state.obs.shape[0]
+        action, explored = greedy, jnp.zeros(n, bool)
+        shaped, match, joint_match = explored, explored, jnp.zeros(n, jnp.float32)
         if explore_on:
-            explore_keys = jax.random.split(explore_key, explored.shape[0])
+            explore_keys = jax.random.split(explore_key, n)
             action, explored = jax.vmap(self.explorer, in_axes=(0, 0, None, 0))(
                 explore_keys, action, updates, env_state
             )
+        if explore_on and self.shaping is not None:
+            demo_action, shaped, demo = jax.vmap(self.shaping)(
+                jax.random.split(shape_key, n), env_state
+            )
+            action = jnp.where(shaped, demo_action, action)
+            explored = explored | shaped
+            agree = actions.fields(greedy) == actions.fields(demo)
+            match = shaped & jnp.all(agree, axis=-1)
+            joint_match = jnp.where(shaped, jnp.mean(agree, axis=-1, dtype=jnp.float32), 0.0)
         attempted = jax.vmap(self.env.dangerous)(env_state, action)
         if self.safe_mode:
             allowed = jax.vmap(self.env.allowed)(env_state)
             safe, _, _ = self.greedy(params, env_state.obs, act_key, allowed)
             action = jnp.where(attempted, safe, action)
-        return action, explored, attempted
+        return Acted(action, explored, attempted, shaped, match, joint_match)
 
     def update_step(self, params, opt_state, target_params, batch: Transition, key: jax.Array):
         """One TD update on a minibatch (Eq. 5-7). Returns the new params and optimiser state
@@ -487,10 +527,10 @@ class Trainer:
     def _iteration(self, carry, _):
         ts, sums, sample = carry
         key, act_key, learn_key, sample_key = jax.random.split(ts.key, 4)
-        action, explored, attempted = self.act(ts.acting_params, ts.env, act_key, ts.updates)
-        action = self._constrain(action, P(parallel.AXIS))
-        env = self._env_step(ts.env, action, attempted)
-        fresh = make_transition(ts.env, action, env)
+        acted = self.act(ts.acting_params, ts.env, act_key, ts.updates)
+        action = self._constrain(acted.action, P(parallel.AXIS))
+        env = self._env_step(ts.env, action, acted.attempted)
+        fresh = make_transition(ts.env, action, env, acted.shaped)
         valid = ~env.invalid
         rb = ts.replay
         if self.cfg.train.mode == "replay":
@@ -523,8 +563,12 @@ class Trainer:
             invalid=sums.invalid + jnp.sum(env.invalid, dtype=jnp.int32),
             invalid_action_fields=sums.invalid_action_fields
             + jnp.sum(env.metrics.get("invalid_action_fields", jnp.int32(0))),
-            dangerous=sums.dangerous + jnp.sum(attempted, dtype=jnp.int32),
-            explored=sums.explored + jnp.sum(explored, dtype=jnp.int32),
+            dangerous=sums.dangerous + jnp.sum(acted.attempted, dtype=jnp.int32),
+            explored=sums.explored + jnp.sum(acted.explored, dtype=jnp.int32),
+            shaped=sums.shaped + jnp.sum(acted.shaped, dtype=jnp.int32),
+            shaped_reward=sums.shaped_reward + jnp.sum(v * acted.shaped * env.reward),
+            demo_match=sums.demo_match + jnp.sum(acted.demo_match, dtype=jnp.int32),
+            demo_joint_match=sums.demo_joint_match + jnp.sum(acted.demo_joint_match),
             reward=sums.reward + jnp.sum(v * env.reward),
             terms={k: sums.terms[k] + jnp.sum(v * env.metrics[k]) for k in sums.terms},
             episodes=sums.episodes + n_finished,
@@ -532,6 +576,8 @@ class Trainer:
             falls=sums.falls + jnp.sum(fell, dtype=jnp.int32),
             fall_actions=sums.fall_actions + jnp.sum(jnp.where(fell, env.info.steps, 0)),
             goals=sums.goals + jnp.sum(finished & env.info.reached_goal, dtype=jnp.int32),
+            weight_shifts=sums.weight_shifts
+            + jnp.sum(finished & env.info.weight_shifted, dtype=jnp.int32),
         )
         sample = self._sample_episodes(sample, env, finished, sample_key)
         return (ts, sums, sample), None
@@ -550,6 +596,7 @@ class Trainer:
             distance=jnp.concatenate([sample.distance, info.distance]),
             truncated=jnp.concatenate([sample.truncated, env.truncated]),
             dangerous=jnp.concatenate([sample.dangerous, info.dangerous]),
+            weight_shifted=jnp.concatenate([sample.weight_shifted, info.weight_shifted]),
         )
         _, keep = jax.lax.top_k(pool.priority, sample.priority.shape[0])
         return jax.tree.map(lambda x: x[keep], pool)
@@ -568,6 +615,10 @@ class Trainer:
             invalid_action_fields=zi,
             dangerous=zi,
             explored=zi,
+            shaped=zi,
+            shaped_reward=zf,
+            demo_match=zi,
+            demo_joint_match=zf,
             reward=zf,
             terms=terms,
             episodes=zi,
@@ -575,6 +626,7 @@ class Trainer:
             falls=zi,
             fall_actions=zi,
             goals=zi,
+            weight_shifts=zi,
         )
 
     def empty_sample(self) -> EpisodeSample:
@@ -588,6 +640,7 @@ class Trainer:
             distance=jnp.zeros(c, jnp.float32),
             truncated=jnp.zeros(c, bool),
             dangerous=jnp.zeros(c, jnp.int32),
+            weight_shifted=jnp.zeros(c, bool),
         )
 
     def chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
@@ -623,6 +676,11 @@ class Trainer:
             "fall_rate": ratio(s.falls, s.episodes),
             "goal_rate": ratio(s.goals, s.episodes),
             "explored_fraction": ratio(s.explored, s.transitions + s.invalid),
+            "shaped_fraction": ratio(s.shaped, s.transitions + s.invalid),
+            "shaped_reward_mean": ratio(s.shaped_reward, s.shaped),
+            "demo_agreement": ratio(s.demo_match, s.shaped),
+            "demo_joint_agreement": ratio(s.demo_joint_match, s.shaped),
+            "weight_shift_rate": ratio(s.weight_shifts, s.episodes),
             "invalid_transitions": int(s.invalid),
             "invalid_action_fields": int(s.invalid_action_fields),
             "dangerous_attempts": int(s.dangerous),
@@ -647,6 +705,7 @@ class Trainer:
                     "return": float(e.total_return[i]),
                     "final_distance": float(e.distance[i]),
                     "dangerous_attempts": int(e.dangerous[i]),
+                    "weight_shifted": bool(e.weight_shifted[i]),
                 }
             )
         return rows
@@ -728,10 +787,11 @@ def restore_policy(ckpts, abstract: TrainState, step=None) -> TrainState:
     return ckpts.restore(lean, step, partial=True)
 
 
-def make_train(cfg: Config, env: LowLevelEnv | None = None, mesh=None) -> Trainer:
+def make_train(cfg: Config, env: LowLevelEnv | None = None, mesh=None, shaping=None) -> Trainer:
     """The trainer of a resolved config (``mjxwalk.config.resolve``), sharded over ``mesh``
-    (``mjxwalk.parallel.make_mesh``) when one is given."""
-    return Trainer(cfg, env, mesh)
+    (``mjxwalk.parallel.make_mesh``) when one is given, shaping with ``shaping``
+    (``mjxwalk.shaping.explorer.Shaping``) when one is given."""
+    return Trainer(cfg, env, mesh, shaping)
 
 
 def chunks_needed(trainer: Trainer, total_updates: int) -> int:

@@ -23,6 +23,15 @@ def test_shipped_configs_load():
     assert cfg.agent.gamma == 0.5 and cfg.train.epsilon_start == 0.75
     assert config_lib.resolve(cfg, "cpu").env.num_envs == 16
     assert config_lib.resolve(cfg, "gpu").env.num_envs == 4096
+    assert not cfg.shaping.enabled
+
+
+def test_the_shaping_config_is_the_low_level_one_plus_shaping():
+    low = config_lib.to_dict(config_lib.load(REPO / "configs" / "low_level.yaml"))
+    shaping = config_lib.to_dict(config_lib.load(REPO / "configs" / "low_level_shaping.yaml"))
+    assert shaping.pop("shaping")["enabled"] is True
+    low.pop("shaping")
+    assert shaping == low
 
 
 def test_overrides_are_parsed_as_yaml_and_validated():
@@ -53,6 +62,13 @@ def test_overrides_are_parsed_as_yaml_and_validated():
         (["env=3"], "config.env must be a mapping"),
         (["num_envs"], "--set expects key=value"),
         (["seed.x=1"], "--set seed.x: seed is not a section"),
+        (["shaping.per=chunk"], "config.shaping.per must be one of ['episode', 'step']"),
+        (["shaping.mutation=2"], "config.shaping.mutation must be in [0.0, 1.0], got 2.0"),
+        (["shaping.demos=0"], "config.shaping.demos must be in [1, 65536], got 0"),
+        (
+            ["phase=high_level", "shaping.enabled=true"],
+            "config.shaping.enabled is for the low level only (phase is high_level)",
+        ),
     ],
 )
 def test_bad_values_name_the_key(overrides, message):

@@ -248,3 +248,60 @@ def test_lean_checkpoint_restores_an_empty_memory_and_fresh_episodes(tmp_path, l
     same = jax.tree.map(lambda x, y: bool(jnp.array_equal(x, y)), back.params, full.params)
     assert all(jax.tree.leaves(same))
     assert int(back.updates) == int(full.updates)
+
+
+def test_shaped_transitions_are_flagged_in_the_memory(low_env):
+    """With shaping per step at 0.5, a transition is flagged exactly when its action is the
+    demonstration's; the others came from epsilon-greedy (random codes, or the greedy one)."""
+    from mjxwalk.agent import replay
+    from mjxwalk.shaping.explorer import Shaping
+
+    cfg = low_env.env.config
+    demo_code = actions.encode(jnp.array([1, -1, 0] * 5))
+    shaping = Shaping(
+        codes=jnp.full((1, 100), demo_code, jnp.uint32),
+        goals=jnp.zeros((1, 2), jnp.float32),
+        probability=0.5,
+        per="step",
+    )
+    trainer = trainer_lib.make_train(cfg, low_env.env, shaping=shaping)
+    params = trainer.network.init(
+        jax.random.PRNGKey(0),
+        jnp.zeros(low_env.env.observation_size),
+        jnp.zeros(actions.NUM_JOINTS),
+    )
+    example = jax.tree.map(
+        lambda x: x[0],
+        trainer_lib.Transition(
+            obs=jnp.zeros((1, low_env.env.observation_size)),
+            action=jnp.zeros(1, jnp.uint32),
+            reward=jnp.zeros(1),
+            next_obs=jnp.zeros((1, low_env.env.observation_size)),
+            terminal=jnp.zeros(1, bool),
+            shaped=jnp.zeros(1, bool),
+        ),
+    )
+    memory = replay.init_grouped(example, 64, 1)
+    act = jax.jit(trainer.act)
+    add = jax.jit(replay.add_grouped)
+    state = low_env.reset(jax.random.split(jax.random.PRNGKey(1), low_env.batch))
+    greedy_equal = []
+    for i in range(4):
+        acted = act(params, state, jax.random.PRNGKey(10 + i), jnp.int32(0))
+        after = low_env.step(state, acted.action)
+        memory = add(
+            memory,
+            trainer_lib.make_transition(state, acted.action, after, acted.shaped),
+            ~after.invalid,
+        )
+        greedy = trainer.greedy(
+            params, state.obs, jax.random.split(jax.random.PRNGKey(10 + i), 3)[0]
+        )[0]
+        greedy_equal.append(np.asarray(acted.shaped & (greedy == demo_code)))
+        np.testing.assert_array_equal(np.asarray(acted.demo_match), greedy_equal[-1])
+        state = after
+    n = int(memory.group_size[0])
+    stored = jax.tree.map(lambda x: np.asarray(x)[:n], memory.storage)
+    flagged = stored.shaped
+    assert 0 < flagged.sum() < n  # both kinds are in the memory
+    np.testing.assert_array_equal(flagged, stored.action == np.asarray(demo_code))

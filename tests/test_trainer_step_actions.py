@@ -46,7 +46,7 @@ def _after_action_4(trainer):
 def test_epsilon_one_without_safe_mode_executes_the_dangerous_draws_and_counts_them():
     trainer = _trainer()
     state, env = _after_action_4(trainer)
-    act = jax.jit(lambda p, e, k: trainer.act(p, e, k, jnp.int32(0)))
+    act = jax.jit(lambda p, e, k: trainer.act(p, e, k, jnp.int32(0))[:3])
     action, explored, attempted = act(state.params, env, jax.random.PRNGKey(5))
     action, attempted = np.asarray(action), np.asarray(attempted)
     assert action.dtype == np.int32 and set(action.tolist()) <= set(range(6))
@@ -59,8 +59,8 @@ def test_safe_mode_replaces_each_dangerous_action_by_the_best_safe_one():
     free, safe = _trainer(), _trainer(safe_mode=True)
     state, env = _after_action_4(safe)
     key = jax.random.PRNGKey(5)
-    wanted, _, attempted_free = jax.jit(lambda e: free.act(state.params, e, key, 0))(env)
-    action, _, attempted = jax.jit(lambda e: safe.act(state.params, e, key, 0))(env)
+    wanted, _, attempted_free = jax.jit(lambda e: free.act(state.params, e, key, 0)[:3])(env)
+    action, _, attempted = jax.jit(lambda e: safe.act(state.params, e, key, 0)[:3])(env)
     wanted, action = np.asarray(wanted), np.asarray(action)
     # the same draws are judged the same; the dangerous ones are replaced, the rest kept
     np.testing.assert_array_equal(attempted, attempted_free)

@@ -4,7 +4,8 @@
 ``invalid`` (the env alone is reset, the transition stays out of replay), a fall or the goal is
 ``terminal`` (no bootstrap), the time limit is ``truncated`` (bootstrap from ``final_obs``).
 ``auto_reset`` starts a finished env's next episode in place, keeping what the learner needs of
-the transition that ended it, so a vmapped batch never waits.
+the transition that ended it, so a vmapped batch never waits. ``weight_shifted`` is the low
+level's milestone (Sec. 4.4): the centre of mass over one foot while the other is off the floor.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+
+from mjxwalk.env import geometry
 
 #: The fields of a finished step that survive its auto-reset: what the transition reached.
 KEEP_FROM_STEP = ("final_obs", "reward", "terminal", "truncated", "invalid", "info", "metrics")
@@ -53,3 +56,16 @@ def auto_reset(stepped, fresh, done):
     no skipping, and a reset costs one ``mjx.forward`` against a step's many ``mjx.step``s."""
     merged = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, stepped)
     return merged.replace(**{name: getattr(stepped, name) for name in KEEP_FROM_STEP})
+
+
+def weight_shifted(features) -> jax.Array:
+    """Whether the robot stands on one foot with its centre of mass over it: the paper's best
+    low-level result, "Atlas learned to shift its weight onto one leg" (Sec. 4.4).
+
+    One foot is in contact (``foot_contact``) and the other is not, and the ground projection of
+    the centre of mass lies inside the support polygon, which is then that foot's sole.
+    """
+    contact = features.foot_contact
+    one_foot = contact[0] != contact[1]
+    over = geometry.pnpoly(features.com[:2], features.support_xy, features.support_mask)
+    return one_foot & over

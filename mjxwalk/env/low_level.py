@@ -50,6 +50,9 @@ class EpisodeInfo:
     reached_goal: jax.Array  # bool
     distance: jax.Array  # float32, m to the goal at the end of the step
     dangerous: jax.Array  # int32, dangerous actions attempted (the safeguard's count)
+    # bool: at some command step, the CoM over one foot with the other off the floor (Sec. 4.4,
+    # ``episode.weight_shifted``); measured at the low level only, False at the high and mixed
+    weight_shifted: jax.Array
 
 
 @struct.dataclass
@@ -71,6 +74,7 @@ class EnvState:
     prev_directions: jax.Array  # (15,) float32 the previous action (for Eq. 13)
     episode_return: jax.Array  # () float32 so far
     dangerous: jax.Array  # () int32 dangerous actions attempted in this episode
+    weight_shifted: jax.Array  # () bool: the milestone of ``EpisodeInfo.weight_shifted`` so far
     info: EpisodeInfo  # of the transition just taken
     metrics: dict[str, jax.Array]  # reward/<term> (unscaled) and counters, of the last step
     key: jax.Array
@@ -322,6 +326,7 @@ class LowLevelEnv:
             prev_directions=zero_dirs,
             episode_return=zero_f,
             dangerous=zero_i,
+            weight_shifted=false,
             info=EpisodeInfo(
                 steps=zero_i,
                 total_return=zero_f,
@@ -329,6 +334,7 @@ class LowLevelEnv:
                 reached_goal=false,
                 distance=features.goal_distance,
                 dangerous=zero_i,
+                weight_shifted=false,
             ),
             metrics={
                 **terms,
@@ -400,6 +406,7 @@ class LowLevelEnv:
         )
         rew = jnp.where(finite, reward.scaled_total(terms, fell, cfg), 0.0)
         episode_return = state.episode_return + rew
+        shifted = state.weight_shifted | (episode.weight_shifted(features) & finite)
 
         key, reset_key = jax.random.split(state.key)
         stepped = EnvState(
@@ -418,6 +425,7 @@ class LowLevelEnv:
             prev_directions=directions,
             episode_return=episode_return,
             dangerous=dangerous,
+            weight_shifted=shifted,
             info=EpisodeInfo(
                 steps=steps,
                 total_return=episode_return,
@@ -425,6 +433,7 @@ class LowLevelEnv:
                 reached_goal=reached,
                 distance=jnp.where(finite, features.goal_distance, 0.0),
                 dangerous=dangerous,
+                weight_shifted=shifted,
             ),
             metrics={
                 **{f"reward/{k}": jnp.where(finite, v, 0.0) for k, v in terms.items()},

@@ -203,6 +203,7 @@ class StepLevelEnv:
                 reached_goal=false,
                 distance=features.goal_distance,
                 dangerous=zero_i,
+                weight_shifted=false,
             ),
             metrics={name: zero_f for name in REWARD_METRICS} | {"dangerous_attempts": zero_i},
             key=key,
@@ -291,6 +292,7 @@ class StepLevelEnv:
                 reached_goal=reached,
                 distance=clean(features.goal_distance),
                 dangerous=dangerous,
+                weight_shifted=jnp.bool_(False),  # a low-level milestone
             ),
             metrics={
                 "reward/tiered": clean(unscaled),

@@ -1,0 +1,192 @@
+"""A demonstration set: recorded step-generator walks, converted to one config's low-level actions.
+
+``build(cfg)`` records ``shaping.demos`` walks of ``shaping.demo_actions`` step-generator actions
+(``record``), samples them at the config's command rate, converts them with its step fraction
+and command base (``convert``), and replays the actions open loop in the env (``tracking``) to
+measure how well they track. ``save`` writes all of it to one ``.npz``; ``load`` reads it back
+and refuses a file made for another config (the actions only mean something at the command
+rate, step and command base they were converted for).
+
+The demonstrations start from keys derived from the config's seed, so the same config always
+records the same set: a deleted file is regenerated identically.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxwalk.cli import UserError
+from mjxwalk.config import Config
+from mjxwalk.env import stepgen
+from mjxwalk.env.low_level import LowLevelEnv
+from mjxwalk.env.step_level import gait_params
+from mjxwalk.shaping import convert, record, tracking
+
+FILE_NAME = "demos.npz"
+#: Bump when the file's contents change meaning; older files are then refused, not misread.
+FORMAT = 1
+#: A salt so that the demonstrations' keys differ from the training envs' own.
+_KEY_SALT = 0xDE305
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoSet:
+    codes: np.ndarray  # uint32 (D, K) low-level action codes
+    goals: np.ndarray  # float32 (D, 2)
+    keys: np.ndarray  # uint32 (D, 2) PRNG key data of each demonstration's start
+    high_actions: np.ndarray  # int32 (D, A) the step generator's actions
+    generator_fell: np.ndarray  # bool (D,)
+    tracking: dict  # tracking.summary of the open-loop replay, plus the generator's fall rate
+    made_for: dict  # the config values the actions depend on (``made_for``)
+
+
+def made_for(cfg: Config) -> dict:
+    """What a demonstration set depends on: if any of it differs, the set must be rebuilt."""
+    e, s = cfg.env, cfg.shaping
+    return {
+        "format": FORMAT,
+        "seed": cfg.seed,
+        "control_hz": e.control_hz,
+        "step_fraction": e.step_fraction,
+        "command_base": e.command_base,
+        "keep_target": e.keep_target,
+        "demos": s.demos,
+        "demo_actions": s.demo_actions,
+        "gait": dataclasses.asdict(cfg.gait),
+        "contacts": cfg.sim.contacts,
+        "joint_noise": cfg.sim.joint_noise,
+        "goal_square": e.goal_square,
+        "goal_min_distance": e.goal_min_distance,
+        "angle_threshold_deg": cfg.steps.angle_threshold_deg,
+    }
+
+
+def demo_keys(cfg: Config) -> jax.Array:
+    """The demonstrations' start keys (as ``LowLevelEnv.reset`` takes them)."""
+    base = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), _KEY_SALT)
+    return jax.random.split(base, cfg.shaping.demos)
+
+
+def convert_recording(low: LowLevelEnv, recording: record.Recording):
+    """The recording at ``low``'s command rate, and its conversion to ``low``'s actions."""
+    e = low.config.env
+    sampled = record.at_command_rate(recording, low.substeps)
+    joint_range = jnp.asarray(low.tables.walking_range)
+    measured = e.command_base == "measured"
+
+    def one(targets, start, bases):
+        return convert.convert(
+            targets,
+            start,
+            joint_range,
+            e.step_fraction,
+            bases if measured else None,
+            keep_measured=e.keep_target == "measured",
+        )
+
+    conversion = jax.vmap(one)(sampled.targets, recording.start_command, sampled.bases)
+    return sampled, conversion
+
+
+def build(cfg: Config, say=print, low: LowLevelEnv | None = None) -> DemoSet:
+    """Records, converts and measures the demonstration set of ``cfg`` (minutes on a CPU)."""
+    low = low if low is not None else LowLevelEnv(cfg)
+    s = cfg.shaping
+    keys = demo_keys(cfg)
+    seconds = s.demo_actions * stepgen.action_steps(gait_params(cfg), low.dt) * low.dt
+    say(
+        f"recording {s.demos} step-generator demonstrations of {s.demo_actions} actions"
+        f" ({seconds:.0f} s of walking each)..."
+    )
+    tic = time.monotonic()
+    recording = jax.device_get(record.make_recorder(low, s.demo_actions)(keys))
+    say(f"  recorded in {time.monotonic() - tic:.0f} s; converting and replaying the actions...")
+    sampled, conversion = convert_recording(low, recording)
+    tic = time.monotonic()
+    result = jax.device_get(tracking.make_replayer(low)(keys, conversion.codes))
+    stats = tracking.summary(result, sampled.angles, conversion.commands, sampled.targets)
+    stats["generator_fell"] = float(np.mean(recording.fell))
+    say(f"  replayed in {time.monotonic() - tic:.0f} s: {describe(stats)}")
+    return DemoSet(
+        codes=np.asarray(conversion.codes, np.uint32),
+        goals=np.asarray(recording.goals, np.float32),
+        keys=np.asarray(keys, np.uint32),
+        high_actions=np.asarray(recording.high_actions, np.int32),
+        generator_fell=np.asarray(recording.fell, bool),
+        tracking=stats,
+        made_for=made_for(cfg),
+    )
+
+
+def describe(stats: dict) -> str:
+    """One line of a set's tracking numbers."""
+    return (
+        f"joint error {stats['joint_error_rad']:.3f} rad (max {stats['joint_error_max_rad']:.2f}),"
+        f" command error {stats['command_error_rad']:.3f} rad,"
+        f" {100 * stats['stayed_up']:.0f}% stayed up"
+        f" ({100 * stats['intervals_up']:.0f}% of the intervals),"
+        f" the generator itself fell in {100 * stats['generator_fell']:.0f}%"
+    )
+
+
+def save(path: str | Path, demos: DemoSet) -> None:
+    """Writes ``demos`` to ``path`` (an ``.npz``) atomically: a half-written file never exists
+    under the final name."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    meta = json.dumps({"tracking": demos.tracking, "made_for": demos.made_for})
+    with open(tmp, "wb") as f:
+        np.savez(
+            f,
+            codes=demos.codes,
+            goals=demos.goals,
+            keys=demos.keys,
+            high_actions=demos.high_actions,
+            generator_fell=demos.generator_fell,
+            meta=np.asarray(meta),
+        )
+    os.replace(tmp, path)
+
+
+def load(path: str | Path, cfg: Config) -> DemoSet:
+    """Reads a set ``save`` wrote and checks that it was made for ``cfg``.
+
+    Raises:
+        UserError: the file is missing, unreadable, or made for other config values (named).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"demonstration file {path} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {k: f[k] for k in f.files}
+        meta = json.loads(str(arrays.pop("meta")))
+        demos = DemoSet(**arrays, tracking=meta["tracking"], made_for=meta["made_for"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise UserError(f"demonstration file {path} cannot be read: {err}") from err
+    want = made_for(cfg)
+    differ = [k for k in want if demos.made_for.get(k) != want[k]]
+    if differ:
+        k = differ[0]
+        raise UserError(
+            f"demonstration file {path} was made for {k} {demos.made_for.get(k)!r}, but the"
+            f" config has {want[k]!r}; delete it to record a new one, or set shaping.demo_file"
+        )
+    if demos.codes.ndim != 2 or demos.codes.shape[0] != cfg.shaping.demos:
+        raise UserError(f"demonstration file {path} holds codes of shape {demos.codes.shape}")
+    return demos
+
+
+def expected_intervals(cfg: Config, low: LowLevelEnv) -> int:
+    """K, the actions per demonstration at the config's command rate."""
+    steps = cfg.shaping.demo_actions * stepgen.action_steps(gait_params(cfg), low.dt)
+    return math.floor(steps / low.substeps)

@@ -1,0 +1,80 @@
+"""How well converted actions track a recording: replay them open loop in the low-level env.
+
+``replay`` starts each demonstration's episode from its own key (so from the very state the
+recording started from), steps the env with the converted action codes one command period at a
+time, and returns the walking joints' angles after each step and whether, and when, the robot
+fell. ``summary`` turns that into the numbers the shaping issue asks for: the mean absolute
+walking-joint error against the recording (over the intervals before any fall) and the fraction
+of demonstrations that stayed up.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxwalk.env.low_level import LowLevelEnv
+
+
+class Replay(NamedTuple):
+    angles: jax.Array  # float32 (D, K, 15) walking joint angles after each step
+    up: jax.Array  # bool (D, K) still standing after each step (False from the fall on)
+    commands: jax.Array  # float32 (D, K, 15) the walking servo targets the env commanded
+
+
+def replay(low: LowLevelEnv, keys: jax.Array, codes: jax.Array) -> Replay:
+    """Steps ``codes`` (uint32 (D, K)) from ``reset(keys[d])``; pure (jit it outside)."""
+    t = low.tables
+
+    def one(key, demo):
+        def step(carry, code):
+            state, up = carry
+            state = low.step(state, code)
+            # a fall ends the episode and the env auto-resets: what follows is not the replay
+            up = up & ~(state.terminal & state.info.fell) & ~state.invalid
+            out = (
+                state.data.qpos[t.walking_qpos_adr],
+                up,
+                state.data.ctrl[t.walking_actuators],
+            )
+            return (state, up), out
+
+        _, (angles, up, commands) = jax.lax.scan(step, (low.reset(key), jnp.bool_(True)), demo)
+        return Replay(angles, up, commands)
+
+    return jax.vmap(one)(keys, codes)
+
+
+def make_replayer(low: LowLevelEnv):
+    """``replay`` jitted for ``low``: ``(keys, codes) -> Replay``."""
+    return jax.jit(lambda keys, codes: replay(low, keys, codes))
+
+
+def summary(result: Replay, recorded_angles: jax.Array, commands=None, targets=None) -> dict:
+    """The tracking numbers of a replay against the recorded angles (D, K, 15).
+
+    Returns a dict of Python numbers:
+
+    - ``joint_error_rad``: mean absolute walking-joint angle error over every interval at which
+      the replay was still up (NaN if none);
+    - ``joint_error_max_rad``: the largest such error of any joint;
+    - ``stayed_up``: the fraction of demonstrations that never fell;
+    - ``intervals_up``: the mean fraction of intervals completed before a fall;
+    - with ``commands`` and ``targets`` (the conversion's predicted commands and the recorded
+      targets), ``command_error_rad``: their mean absolute difference, the quantisation error.
+    """
+    up = np.asarray(result.up)
+    error = np.abs(np.asarray(result.angles) - np.asarray(recorded_angles))
+    mask = np.broadcast_to(up[..., None], error.shape)
+    out = {
+        "joint_error_rad": float(error[mask].mean()) if mask.any() else float("nan"),
+        "joint_error_max_rad": float(error[mask].max()) if mask.any() else float("nan"),
+        "stayed_up": float(up[:, -1].mean()),
+        "intervals_up": float(up.mean()),
+    }
+    if commands is not None and targets is not None:
+        out["command_error_rad"] = float(np.abs(np.asarray(commands) - np.asarray(targets)).mean())
+    return out
