@@ -4,6 +4,8 @@ in ``test_shaping_replay.py``."""
 
 from __future__ import annotations
 
+import types
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -207,3 +209,36 @@ def test_shaping_refuses_bad_settings():
         Shaping(jnp.asarray(codes), jnp.asarray(goals), per="chunk")
     with pytest.raises(ValueError, match="mutation must be in"):
         Shaping(jnp.asarray(codes), jnp.asarray(goals), mutation=1.5)
+
+
+def _standing(contact, com_xy):
+    from mjxwalk.env import observe
+
+    corners = observe.NUM_CORNERS
+    square = np.array([[0.0, 0.0], [0.2, 0.0], [0.2, 0.1], [0.0, 0.1]], np.float32)
+    support = np.zeros((corners, 2), np.float32)
+    support[:4] = square
+    mask = np.zeros(corners, bool)
+    mask[:4] = True
+    return types.SimpleNamespace(
+        foot_contact=jnp.asarray(contact),
+        com=jnp.asarray([*com_xy, 0.9], jnp.float32),
+        support_xy=jnp.asarray(support),
+        support_mask=jnp.asarray(mask),
+    )
+
+
+@pytest.mark.parametrize(
+    ("contact", "com_xy", "expected"),
+    [
+        ((True, False), (0.1, 0.05), True),  # on the left foot, the CoM over its sole
+        ((False, True), (0.1, 0.05), True),  # the same on the right
+        ((True, True), (0.1, 0.05), False),  # both feet down: no weight shift yet
+        ((True, False), (0.3, 0.05), False),  # one foot, but the CoM beyond its sole
+        ((False, False), (0.1, 0.05), False),  # in the air
+    ],
+)
+def test_weight_shift_milestone(contact, com_xy, expected):
+    from mjxwalk.env import episode
+
+    assert bool(episode.weight_shifted(_standing(contact, com_xy))) is expected
