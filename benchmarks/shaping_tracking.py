@@ -8,10 +8,14 @@ Records ``--demos`` step-generator walks once, at the physics rate (``mjxwalk.sh
 half of them toward a goal straight ahead (forward steps) and half toward the config's own goals
 (mostly turns). Then, for every ``hz:fraction:command_base`` setting, it samples the walks at
 that command rate, converts them to that resolution's actions (``mjxwalk.shaping.convert``),
-replays the actions open loop in the env (``mjxwalk.shaping.tracking``) and prints one row of
-the README's table: the command (quantisation) error, the joint-angle error before any fall, the
-share of the walk completed before the fall, and how many stayed up. Every setting compiles its
-own env step (about a minute on a CPU).
+replays the actions open loop in the env (``mjxwalk.shaping.tracking``): the "open loop" columns
+(command error, joint-angle error before any fall, share of the walk done before the fall, walks
+that stayed up). Then the generator drives the env through that setting's actions, closed loop
+(``mjxwalk.shaping.through_actions``, as ``mjxwalk.shaping.demo_set`` records demonstrations),
+and those actions are replayed open loop from the same start: the "through the actions" columns
+(walks the driven generator completed, the share of periods it stayed up, walks whose replay
+stayed up, and the replay's joint error against the driven walk). Every setting compiles its own
+programs (a few minutes on a CPU).
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import numpy as np
 from mjxwalk import config as config_lib
 from mjxwalk.env.low_level import LowLevelEnv
 from mjxwalk.jax_setup import enable_compilation_cache
-from mjxwalk.shaping import demo_set, record, tracking
+from mjxwalk.shaping import demo_set, record, through_actions, tracking
 
 
 def parse_settings(text: str) -> list[tuple[float, float, str]]:
@@ -73,8 +77,12 @@ def main() -> int:
         f" actions {rec.high_actions.tolist()}",
         flush=True,
     )
-    print("| command rate | step | base | command error | joint error | walk done | stayed up |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| command rate | step | base | open loop: command error | joint error | walk done |"
+        " stayed up | through the actions: generator walked | periods up | replay stayed up |"
+        " replay joint error |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for hz, fraction, base in parse_settings(args.settings):
         cfg = config_lib.load(
@@ -91,13 +99,31 @@ def main() -> int:
         tic = time.monotonic()
         result = jax.device_get(tracking.make_replayer(env)(keys, conversion.codes))
         stats = tracking.summary(result, sampled.angles, conversion.commands, sampled.targets)
-        row = {"control_hz": hz, "step_fraction": fraction, "command_base": base, **stats}
-        row["seconds"] = time.monotonic() - tic
+        driven = jax.device_get(through_actions.make_driver(env, args.actions)(keys, goals))
+        again = jax.device_get(tracking.make_replayer(env)(keys, driven.codes))
+        closed = tracking.summary(again, driven.angles, driven.commands, driven.targets)
+        row = {
+            "control_hz": hz,
+            "step_fraction": fraction,
+            "command_base": base,
+            "open_loop": stats,
+            "through_actions": {
+                **closed,
+                "generator_walked": float(np.mean(driven.up[:, -1])),
+                "generator_periods_up": float(np.mean(driven.up)),
+                "high_actions": np.asarray(driven.high_actions).tolist(),
+            },
+            "seconds": time.monotonic() - tic,
+        }
         rows.append(row)
+        n = args.demos
+        c = row["through_actions"]
         print(
             f"| {hz:g} Hz | {100 * fraction:g}% | {base} | {stats['command_error_rad']:.4f} rad |"
             f" {stats['joint_error_rad']:.4f} rad | {100 * stats['intervals_up']:.0f}% |"
-            f" {round(stats['stayed_up'] * args.demos)}/{args.demos} |",
+            f" {round(stats['stayed_up'] * n)}/{n} | {round(c['generator_walked'] * n)}/{n} |"
+            f" {100 * c['generator_periods_up']:.0f}% | {round(c['stayed_up'] * n)}/{n} |"
+            f" {c['joint_error_rad']:.4f} rad |",
             flush=True,
         )
     if args.json:

@@ -1,6 +1,6 @@
-"""Shaping in MJX: the step generator recorded in the low-level env, its conversion to actions,
-and their open-loop replay (``mjxwalk.shaping``). One recording and one replay at the finest
-resolution we test (100 Hz, 0.5% steps) are shared by every test here."""
+"""Shaping in MJX: the step generator driving the low-level env through its own actions, and the
+open-loop replay of those actions (``mjxwalk.shaping``). One drive and one replay at a resolution
+where walking through the actions is possible (100 Hz, 0.5% steps) are shared by every test."""
 
 from __future__ import annotations
 
@@ -14,12 +14,12 @@ import pytest
 
 from mjxwalk import config as config_lib
 from mjxwalk.env.low_level import LowLevelEnv
-from mjxwalk.shaping import demo_set, record, tracking
+from mjxwalk.shaping import demo_set, through_actions, tracking
 
 from .conftest import TINY_CONFIG
 
 HZ, FRACTION = 100.0, 0.005
-ACTIONS = 1  # the left foot steps forward: 6.4 s
+ACTIONS = 2  # the left foot steps forward, then the right comes beside it
 
 
 @pytest.fixture(scope="module")
@@ -31,60 +31,46 @@ def replayed(mj_model, mjx_model):
     low = LowLevelEnv(cfg, mj_model, mjx_model)
     keys = jax.random.split(jax.random.PRNGKey(3), 1)
     ahead = jnp.array([[10.0, 0.0]])
-    rec = jax.device_get(record.make_recorder(low, ACTIONS)(keys, ahead))
-    sampled, conversion = demo_set.convert_recording(low, rec)
-    result = jax.device_get(tracking.make_replayer(low)(keys, conversion.codes))
-    stats = tracking.summary(result, sampled.angles, conversion.commands, sampled.targets)
+    driven = jax.device_get(through_actions.make_driver(low, ACTIONS)(keys, ahead))
+    result = jax.device_get(tracking.make_replayer(low)(keys, driven.codes))
+    stats = tracking.summary(result, driven.angles, driven.commands, driven.targets)
     print(f"\nshaping replay at {HZ:g} Hz and {100 * FRACTION:g}%: {stats}")
-    return types.SimpleNamespace(
-        low=low, rec=rec, sampled=sampled, conversion=conversion, result=result, stats=stats
-    )
+    return types.SimpleNamespace(low=low, keys=keys, driven=driven, result=result, stats=stats)
 
 
-def test_the_generator_walks_forward_in_the_low_level_env(replayed):
-    rec = replayed.rec
-    assert rec.high_actions.tolist() == [[0]]
-    assert not rec.fell.any()
-    n = replayed.low.substeps * replayed.sampled.targets.shape[1]
-    assert rec.commands.shape == (1, n, 15)
+def test_the_generator_walks_through_the_low_level_actions(replayed):
+    driven = replayed.driven
+    assert driven.high_actions.tolist() == [[0, 3]]
+    assert driven.up.all()
+    periods = 2 * ACTIONS * through_actions.footstep_periods(replayed.low)
+    assert driven.codes.shape == (1, periods) and periods == 2 * ACTIONS * 320  # 3.2 s footsteps
+    # the actions track the generator's targets to within half a step on average
+    assert replayed.stats["command_error_rad"] < 0.5 * FRACTION * 2.4
 
 
-def test_the_env_commands_what_the_conversion_predicted(replayed):
-    # command_base target: the chain of servo targets is known in advance, so while the replay
-    # is up the env's commands equal the conversion's, to float rounding
-    up = replayed.result.up[0]
-    assert up[:100].all()
-    np.testing.assert_allclose(
-        replayed.result.commands[0][up], replayed.conversion.commands[0][up], atol=1e-5
-    )
-
-
-def test_converted_actions_track_the_recording_within_0_05_rad(replayed):
-    # the mean absolute walking-joint error over every interval before any fall
+def test_replaying_the_actions_keeps_atlas_up_and_tracks_within_0_05_rad(replayed):
+    assert replayed.result.up.all()
     assert replayed.stats["joint_error_rad"] < 0.05
-    assert replayed.stats["command_error_rad"] < 0.01
-    # the weight shift onto the stance foot (the first 1.2 s) is replayed without a fall
-    assert replayed.result.up[0, : int(1.2 * HZ)].all()
+    # and it walks: the pelvis ends about a step length (0.2 m) ahead, as the generator's own
+    # step pair does (0.19 m, docs/step-generator.md)
+    pelvis = replayed.result.pelvis[0]  # after each 10 ms period: the first is the start's
+    assert 0.15 < pelvis[-1, 0] - pelvis[0, 0] < 0.25
+    assert abs(pelvis[-1, 1] - pelvis[0, 1]) < 0.05
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open loop, the replay falls at the first single support: the step generator balances"
-    " on one foot only through its 200 Hz feedback, and a replay error of 0.001 rad is enough to"
-    " tip it over (README, Shaping; docs/shaping.md)",
-)
-def test_replayed_actions_keep_atlas_up(replayed):
-    assert replayed.result.up[0, -1]
+def test_the_replay_commands_exactly_what_the_drive_commanded(replayed):
+    # command_base target: the servo targets follow from the actions alone
+    np.testing.assert_allclose(replayed.result.commands, replayed.driven.commands, atol=1e-6)
 
 
 def test_a_saved_set_loads_back_only_for_its_config(tmp_path, replayed):
     cfg = replayed.low.config
     demos = demo_set.DemoSet(
-        codes=np.asarray(replayed.conversion.codes, np.uint32),
-        goals=np.asarray(replayed.rec.goals, np.float32),
-        keys=np.asarray(replayed.rec.keys, np.uint32),
-        high_actions=np.asarray(replayed.rec.high_actions, np.int32),
-        generator_fell=np.asarray(replayed.rec.fell),
+        codes=np.asarray(replayed.driven.codes, np.uint32),
+        goals=np.asarray(replayed.driven.goals, np.float32),
+        keys=np.asarray(replayed.keys, np.uint32),
+        high_actions=np.asarray(replayed.driven.high_actions, np.int32),
+        generator_fell=~np.asarray(replayed.driven.up[:, -1]),
         tracking=replayed.stats,
         made_for=demo_set.made_for(dataclasses.replace(cfg, shaping=_one_demo(cfg))),
     )

@@ -1,9 +1,12 @@
-"""A demonstration set: recorded step-generator walks, converted to one config's low-level actions.
+"""A demonstration set: step-generator walks as one config's low-level actions.
 
-``build(cfg)`` records ``shaping.demos`` walks of ``shaping.demo_actions`` step-generator actions
-(``record``), samples them at the config's command rate, converts them with its step fraction
-and command base (``convert``), and replays the actions open loop in the env (``tracking``) to
-measure how well they track. ``save`` writes all of it to one ``.npz``; ``load`` reads it back
+``build(cfg)`` records ``shaping.demos`` walks of ``shaping.demo_actions`` step-generator actions,
+with the generator driving the env through the config's actions (``through_actions``: its targets
+sampled at the command rate, each period converted to the nearest keep / +step / -step with the
+config's step fraction and command base, ``convert``), and replays the actions open loop in the
+env (``tracking``) to measure how well they track. ``convert_recording`` is the other way, used
+by ``benchmarks/shaping_tracking.py``: a physics-rate recording (``record``) converted
+afterwards. ``save`` writes all of it to one ``.npz``; ``load`` reads it back
 and refuses a file made for another config (the actions only mean something at the command
 rate, step and command base they were converted for).
 
@@ -15,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 import time
 from pathlib import Path
@@ -26,10 +28,8 @@ import numpy as np
 
 from mjxwalk.cli import UserError
 from mjxwalk.config import Config
-from mjxwalk.env import stepgen
 from mjxwalk.env.low_level import LowLevelEnv
-from mjxwalk.env.step_level import gait_params
-from mjxwalk.shaping import convert, record, tracking
+from mjxwalk.shaping import convert, record, through_actions, tracking
 
 FILE_NAME = "demos.npz"
 #: Bump when the file's contents change meaning; older files are then refused, not misread.
@@ -98,30 +98,39 @@ def convert_recording(low: LowLevelEnv, recording: record.Recording):
 
 
 def build(cfg: Config, say=print, low: LowLevelEnv | None = None) -> DemoSet:
-    """Records, converts and measures the demonstration set of ``cfg`` (minutes on a CPU)."""
+    """Records and measures the demonstration set of ``cfg`` (minutes on a CPU).
+
+    The step generator walks each demonstration toward its goal through the env's own actions
+    (``through_actions``: at every command period its targets are converted to the nearest
+    keep / +step / -step), so the actions are ones the env really executed. They are then
+    replayed open loop from the same start (``tracking``): the tracking numbers compare the
+    replay with the recorded walk.
+    """
     low = low if low is not None else LowLevelEnv(cfg)
     s = cfg.shaping
     keys = demo_keys(cfg)
-    seconds = s.demo_actions * stepgen.action_steps(gait_params(cfg), low.dt) * low.dt
+    periods = 2 * through_actions.footstep_periods(low)
+    e = cfg.env
     say(
         f"recording {s.demos} step-generator demonstrations of {s.demo_actions} actions"
-        f" ({seconds:.0f} s of walking each)..."
+        f" ({s.demo_actions * periods * low.period:.0f} s of walking each, {e.control_hz:g} Hz"
+        f" commands of {100 * e.step_fraction:g}% steps)..."
     )
     tic = time.monotonic()
-    recording = jax.device_get(record.make_recorder(low, s.demo_actions)(keys))
-    say(f"  recorded in {time.monotonic() - tic:.0f} s; converting and replaying the actions...")
-    sampled, conversion = convert_recording(low, recording)
+    driven = jax.device_get(through_actions.make_driver(low, s.demo_actions)(keys))
+    say(f"  recorded in {time.monotonic() - tic:.0f} s; replaying the actions open loop...")
     tic = time.monotonic()
-    result = jax.device_get(tracking.make_replayer(low)(keys, conversion.codes))
-    stats = tracking.summary(result, sampled.angles, conversion.commands, sampled.targets)
-    stats["generator_fell"] = float(np.mean(recording.fell))
+    result = jax.device_get(tracking.make_replayer(low)(keys, driven.codes))
+    stats = tracking.summary(result, driven.angles, driven.commands, driven.targets)
+    stats["generator_stayed_up"] = float(np.mean(driven.up[:, -1]))
+    stats["generator_periods_up"] = float(np.mean(driven.up))
     say(f"  replayed in {time.monotonic() - tic:.0f} s: {describe(stats)}")
     return DemoSet(
-        codes=np.asarray(conversion.codes, np.uint32),
-        goals=np.asarray(recording.goals, np.float32),
+        codes=np.asarray(driven.codes, np.uint32),
+        goals=np.asarray(driven.goals, np.float32),
         keys=np.asarray(keys, np.uint32),
-        high_actions=np.asarray(recording.high_actions, np.int32),
-        generator_fell=np.asarray(recording.fell, bool),
+        high_actions=np.asarray(driven.high_actions, np.int32),
+        generator_fell=~np.asarray(driven.up[:, -1]),
         tracking=stats,
         made_for=made_for(cfg),
     )
@@ -133,8 +142,9 @@ def describe(stats: dict) -> str:
         f"joint error {stats['joint_error_rad']:.3f} rad (max {stats['joint_error_max_rad']:.2f}),"
         f" command error {stats['command_error_rad']:.3f} rad,"
         f" {100 * stats['stayed_up']:.0f}% stayed up"
-        f" ({100 * stats['intervals_up']:.0f}% of the intervals),"
-        f" the generator itself fell in {100 * stats['generator_fell']:.0f}%"
+        f" ({100 * stats['intervals_up']:.0f}% of the periods); the generator driving the"
+        f" actions stayed up in {100 * stats['generator_stayed_up']:.0f}%"
+        f" ({100 * stats['generator_periods_up']:.0f}% of the periods)"
     )
 
 
@@ -184,9 +194,3 @@ def load(path: str | Path, cfg: Config) -> DemoSet:
     if demos.codes.ndim != 2 or demos.codes.shape[0] != cfg.shaping.demos:
         raise UserError(f"demonstration file {path} holds codes of shape {demos.codes.shape}")
     return demos
-
-
-def expected_intervals(cfg: Config, low: LowLevelEnv) -> int:
-    """K, the actions per demonstration at the config's command rate."""
-    steps = cfg.shaping.demo_actions * stepgen.action_steps(gait_params(cfg), low.dt)
-    return math.floor(steps / low.substeps)

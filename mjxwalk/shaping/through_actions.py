@@ -126,4 +126,3 @@ def drive(low: LowLevelEnv, keys: jax.Array, num_actions: int, goals=None) -> Dr
 def make_driver(low: LowLevelEnv, num_actions: int):
     """``drive`` jitted for ``low`` and ``num_actions``: ``(keys, goals=None) -> Driven``."""
     return jax.jit(lambda keys, goals=None: drive(low, keys, num_actions, goals))
-

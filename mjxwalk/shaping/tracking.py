@@ -23,6 +23,7 @@ class Replay(NamedTuple):
     angles: jax.Array  # float32 (D, K, 15) walking joint angles after each step
     up: jax.Array  # bool (D, K) still standing after each step (False from the fall on)
     commands: jax.Array  # float32 (D, K, 15) the walking servo targets the env commanded
+    pelvis: jax.Array  # float32 (D, K, 3) the pelvis position after each step
 
 
 def replay(low: LowLevelEnv, keys: jax.Array, codes: jax.Array) -> Replay:
@@ -39,11 +40,12 @@ def replay(low: LowLevelEnv, keys: jax.Array, codes: jax.Array) -> Replay:
                 state.data.qpos[t.walking_qpos_adr],
                 up,
                 state.data.ctrl[t.walking_actuators],
+                state.data.xpos[low.atlas.pelvis_body],
             )
             return (state, up), out
 
-        _, (angles, up, commands) = jax.lax.scan(step, (low.reset(key), jnp.bool_(True)), demo)
-        return Replay(angles, up, commands)
+        _, out = jax.lax.scan(step, (low.reset(key), jnp.bool_(True)), demo)
+        return Replay(*out)
 
     return jax.vmap(one)(keys, codes)
 
