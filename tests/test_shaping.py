@@ -242,3 +242,38 @@ def test_weight_shift_milestone(contact, com_xy, expected):
     from mjxwalk.env import episode
 
     assert bool(episode.weight_shifted(_standing(contact, com_xy))) is expected
+
+
+def test_demos_cli_errors_are_one_line(tmp_path):
+    from .conftest import REPO, TINY_CONFIG, run_python
+
+    existing = tmp_path / "demos.npz"
+    existing.write_bytes(b"keep me")
+    cases = [
+        (["--config", str(TINY_CONFIG), "--out", str(existing)], "exists; pass --overwrite"),
+        (
+            ["--config", str(TINY_CONFIG), "--out", str(tmp_path / "d.txt")],
+            "--out must end in .npz",
+        ),
+        (
+            ["--config", str(TINY_CONFIG), "--out", str(tmp_path / "no" / "d.npz")],
+            "the folder of --out",
+        ),
+        (
+            [
+                "--config",
+                str(REPO / "configs" / "high_level.yaml"),
+                "--out",
+                str(tmp_path / "h.npz"),
+            ],
+            "demonstrations are low-level actions",
+        ),
+        (["--config", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "n.npz")], "none.yaml"),
+    ]
+    for args, message in cases:
+        result = run_python("-m", "mjxwalk.demos", *args)
+        assert result.returncode == 2, result.stderr
+        assert "Traceback" not in result.stderr
+        (line,) = result.stderr.strip().splitlines()
+        assert line.startswith("mjxwalk.demos: error: ") and message in line, line
+    assert existing.read_bytes() == b"keep me"
