@@ -268,9 +268,15 @@ def _shaping(cfg, run, env, say):
         if parallel.is_writer():
             demo_set.save(path, demos)
             say(f"  saved as {path}")
+    if not demos.lengths.any():
+        raise UserError(
+            f"every demonstration in {path} fell at its first command; nothing to shape with"
+            " (a finer env.step_fraction and a faster env.control_hz help)"
+        )
     return Shaping(
         codes=jnp.asarray(demos.codes),
         goals=jnp.asarray(demos.goals),
+        lengths=jnp.asarray(demos.lengths),
         probability=s.probability,
         per=s.per,
         mutation=s.mutation,

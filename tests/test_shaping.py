@@ -169,6 +169,15 @@ def test_shaping_with_probability_one_returns_the_demonstration_action():
     np.testing.assert_array_equal(np.asarray(demo)[:4], want)
 
 
+def test_a_demonstration_ends_where_the_generator_fell():
+    codes, goals = _demos()
+    lengths = jnp.array([2, K, 0], jnp.int32)
+    shaping = Shaping(jnp.asarray(codes), jnp.asarray(goals), lengths=lengths, probability=1.0)
+    ep_goals = np.array([[5.0, 0.0], [5.0, 0.0], [0.0, 5.0], [-5.0, -5.0]])
+    _, shaped, _ = _call(shaping, jax.random.PRNGKey(0), ep_goals, np.array([1, 2, 4, 0]))
+    np.testing.assert_array_equal(np.asarray(shaped), [True, False, True, False])
+
+
 @pytest.mark.parametrize("mutation", [1.0, 0.3])
 def test_mutation_changes_joints_at_the_expected_rate(mutation):
     codes, goals = _demos()

@@ -67,6 +67,7 @@ def test_a_saved_set_loads_back_only_for_its_config(tmp_path, replayed):
     cfg = replayed.low.config
     demos = demo_set.DemoSet(
         codes=np.asarray(replayed.driven.codes, np.uint32),
+        lengths=np.sum(replayed.driven.up, axis=1, dtype=np.int32),
         goals=np.asarray(replayed.driven.goals, np.float32),
         keys=np.asarray(replayed.keys, np.uint32),
         high_actions=np.asarray(replayed.driven.high_actions, np.int32),
@@ -78,6 +79,7 @@ def test_a_saved_set_loads_back_only_for_its_config(tmp_path, replayed):
     demo_set.save(path, demos)
     back = demo_set.load(path, dataclasses.replace(cfg, shaping=_one_demo(cfg)))
     np.testing.assert_array_equal(back.codes, demos.codes)
+    np.testing.assert_array_equal(back.lengths, [2 * ACTIONS * 320])
     assert back.tracking == demos.tracking
     other = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, control_hz=2.0))
     other = dataclasses.replace(other, shaping=_one_demo(cfg))

@@ -33,7 +33,7 @@ from mjxwalk.shaping import convert, record, through_actions, tracking
 
 FILE_NAME = "demos.npz"
 #: Bump when the file's contents change meaning; older files are then refused, not misread.
-FORMAT = 1
+FORMAT = 2
 #: A salt so that the demonstrations' keys differ from the training envs' own.
 _KEY_SALT = 0xDE305
 
@@ -41,6 +41,9 @@ _KEY_SALT = 0xDE305
 @dataclasses.dataclass(frozen=True)
 class DemoSet:
     codes: np.ndarray  # uint32 (D, K) low-level action codes
+    # int32 (D,) how many of each row's actions came before the generator fell (K if it did
+    # not): past that the env had started a new episode, so the rest is no demonstration
+    lengths: np.ndarray
     goals: np.ndarray  # float32 (D, 2)
     keys: np.ndarray  # uint32 (D, 2) PRNG key data of each demonstration's start
     high_actions: np.ndarray  # int32 (D, A) the step generator's actions
@@ -127,6 +130,7 @@ def build(cfg: Config, say=print, low: LowLevelEnv | None = None) -> DemoSet:
     say(f"  replayed in {time.monotonic() - tic:.0f} s: {describe(stats)}")
     return DemoSet(
         codes=np.asarray(driven.codes, np.uint32),
+        lengths=np.sum(driven.up, axis=1, dtype=np.int32),
         goals=np.asarray(driven.goals, np.float32),
         keys=np.asarray(keys, np.uint32),
         high_actions=np.asarray(driven.high_actions, np.int32),
@@ -158,6 +162,7 @@ def save(path: str | Path, demos: DemoSet) -> None:
         np.savez(
             f,
             codes=demos.codes,
+            lengths=demos.lengths,
             goals=demos.goals,
             keys=demos.keys,
             high_actions=demos.high_actions,

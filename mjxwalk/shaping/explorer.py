@@ -8,7 +8,8 @@ K low-level action codes, and the goal each walked toward) and decides, per env 
   episode and every demonstration starts at the origin facing +x, so that is the demonstration
   that turns the right way);
 - where in it the episode is: the episode's step count, so step k takes demonstration action k,
-  and an episode longer than the demonstration is not shaped past its end;
+  and an episode longer than the demonstration (``lengths``: up to where the generator fell) is
+  not shaped past its end;
 - whether to shape: with ``per: episode``, one coin per episode decides for all of its steps
   (an episode follows the demonstration from its start, the paper's way); with ``per: step``, a
   coin per step. The episode's coin is seeded from its goal, which a fresh episode draws from its
@@ -36,6 +37,7 @@ PER = ("episode", "step")
 class Shaping:
     codes: jax.Array  # uint32 (D, K) the demonstrations' action codes
     goals: jax.Array  # float32 (D, 2) the goal each demonstration walked toward
+    lengths: jax.Array | None = None  # int32 (D,) valid actions per row; None: all K
     probability: float = struct.field(pytree_node=False, default=0.5)
     per: str = struct.field(pytree_node=False, default="episode")
     mutation: float = struct.field(pytree_node=False, default=0.0)
@@ -59,9 +61,10 @@ class Shaping:
         """``(code, available)``: the demonstration's action at the episode's progress, and
         whether the demonstration is that long."""
         step = env_state.steps
-        available = step < self.length
-        row = self.codes[self.demonstration(env_state.goal)]
-        return row[jnp.clip(step, 0, self.length - 1)], available
+        index = self.demonstration(env_state.goal)
+        length = self.length if self.lengths is None else self.lengths[index]
+        available = step < length
+        return self.codes[index, jnp.clip(step, 0, self.length - 1)], available
 
     def _episode_coin(self, goal: jax.Array) -> jax.Array:
         # The goal's bits are a fresh draw per episode; folding them in gives a key per episode.
