@@ -101,7 +101,9 @@ def main() -> int:
         stats = tracking.summary(result, sampled.angles, conversion.commands, sampled.targets)
         driven = jax.device_get(through_actions.make_driver(env, args.actions)(keys, goals))
         again = jax.device_get(tracking.make_replayer(env)(keys, driven.codes))
-        closed = tracking.summary(again, driven.angles, driven.commands, driven.targets)
+        closed = tracking.summary(
+            again, driven.angles, driven.commands, driven.targets, valid=driven.up
+        )
         row = {
             "control_hz": hz,
             "step_fraction": fraction,

@@ -33,7 +33,9 @@ def replayed(mj_model, mjx_model):
     ahead = jnp.array([[10.0, 0.0]])
     driven = jax.device_get(through_actions.make_driver(low, ACTIONS)(keys, ahead))
     result = jax.device_get(tracking.make_replayer(low)(keys, driven.codes))
-    stats = tracking.summary(result, driven.angles, driven.commands, driven.targets)
+    stats = tracking.summary(
+        result, driven.angles, driven.commands, driven.targets, valid=driven.up
+    )
     print(f"\nshaping replay at {HZ:g} Hz and {100 * FRACTION:g}%: {stats}")
     return types.SimpleNamespace(low=low, keys=keys, driven=driven, result=result, stats=stats)
 

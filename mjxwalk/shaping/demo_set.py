@@ -124,7 +124,9 @@ def build(cfg: Config, say=print, low: LowLevelEnv | None = None) -> DemoSet:
     say(f"  recorded in {time.monotonic() - tic:.0f} s; replaying the actions open loop...")
     tic = time.monotonic()
     result = jax.device_get(tracking.make_replayer(low)(keys, driven.codes))
-    stats = tracking.summary(result, driven.angles, driven.commands, driven.targets)
+    stats = tracking.summary(
+        result, driven.angles, driven.commands, driven.targets, valid=driven.up
+    )
     stats["generator_stayed_up"] = float(np.mean(driven.up[:, -1]))
     stats["generator_periods_up"] = float(np.mean(driven.up))
     say(f"  replayed in {time.monotonic() - tic:.0f} s: {describe(stats)}")

@@ -55,7 +55,9 @@ def make_replayer(low: LowLevelEnv):
     return jax.jit(lambda keys, codes: replay(low, keys, codes))
 
 
-def summary(result: Replay, recorded_angles: jax.Array, commands=None, targets=None) -> dict:
+def summary(
+    result: Replay, recorded_angles: jax.Array, commands=None, targets=None, valid=None
+) -> dict:
     """The tracking numbers of a replay against the recorded angles (D, K, 15).
 
     Returns a dict of Python numbers:
@@ -65,8 +67,9 @@ def summary(result: Replay, recorded_angles: jax.Array, commands=None, targets=N
     - ``joint_error_max_rad``: the largest such error of any joint;
     - ``stayed_up``: the fraction of demonstrations that never fell;
     - ``intervals_up``: the mean fraction of intervals completed before a fall;
-    - with ``commands`` and ``targets`` (the conversion's predicted commands and the recorded
-      targets), ``command_error_rad``: their mean absolute difference, the quantisation error.
+    - with ``commands`` and ``targets`` (the commands the actions give and the targets they
+      track), ``command_error_rad``: their mean absolute difference, the quantisation error, over
+      the intervals ``valid`` (bool (D, K)) marks, or all of them.
     """
     up = np.asarray(result.up)
     error = np.abs(np.asarray(result.angles) - np.asarray(recorded_angles))
@@ -78,5 +81,10 @@ def summary(result: Replay, recorded_angles: jax.Array, commands=None, targets=N
         "intervals_up": float(up.mean()),
     }
     if commands is not None and targets is not None:
-        out["command_error_rad"] = float(np.abs(np.asarray(commands) - np.asarray(targets)).mean())
+        quantisation = np.abs(np.asarray(commands) - np.asarray(targets))
+        if valid is not None:
+            quantisation = quantisation[
+                np.broadcast_to(np.asarray(valid)[..., None], quantisation.shape)
+            ]
+        out["command_error_rad"] = float(quantisation.mean()) if quantisation.size else float("nan")
     return out
