@@ -160,17 +160,13 @@ def save(path: str | Path, demos: DemoSet) -> None:
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     meta = json.dumps({"tracking": demos.tracking, "made_for": demos.made_for})
+    arrays = {
+        field.name: np.asarray(getattr(demos, field.name))
+        for field in dataclasses.fields(demos)
+        if field.name not in ("tracking", "made_for")
+    }
     with open(tmp, "wb") as f:
-        np.savez(
-            f,
-            codes=demos.codes,
-            lengths=demos.lengths,
-            goals=demos.goals,
-            keys=demos.keys,
-            high_actions=demos.high_actions,
-            generator_fell=demos.generator_fell,
-            meta=np.asarray(meta),
-        )
+        np.savez(f, **arrays, meta=np.asarray(meta))
     os.replace(tmp, path)
 
 
