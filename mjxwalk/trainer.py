@@ -403,7 +403,8 @@ class Trainer:
         replaced by the best safe action by Q (Sec. 3.3.2.7, 4.2). Either way the attempt is
         returned, so that the env counts it.
         """
-        act_key, explore_key, shape_key = jax.random.split(key, 3)
+        act_key, explore_key = jax.random.split(key)
+        shape_key = jax.random.fold_in(key, 2)  # apart, so runs without shaping draw as before
         greedy, _, _ = self.greedy(params, env_state.obs, act_key)
         n = env_state.obs.shape[0]
         action, explored = greedy, jnp.zeros(n, bool)

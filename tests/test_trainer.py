@@ -294,9 +294,9 @@ def test_shaped_transitions_are_flagged_in_the_memory(low_env):
             trainer_lib.make_transition(state, acted.action, after, acted.shaped),
             ~after.invalid,
         )
-        greedy = trainer.greedy(
-            params, state.obs, jax.random.split(jax.random.PRNGKey(10 + i), 3)[0]
-        )[0]
+        greedy = trainer.greedy(params, state.obs, jax.random.split(jax.random.PRNGKey(10 + i))[0])[
+            0
+        ]
         greedy_equal.append(np.asarray(acted.shaped & (greedy == demo_code)))
         np.testing.assert_array_equal(np.asarray(acted.demo_match), greedy_equal[-1])
         state = after
