@@ -58,6 +58,16 @@ def mixed_level_layout() -> tuple[tuple[str, int], ...]:
     return (*low, ("action_history", macro.HISTORY * macro.NUM_ACTIONS))
 
 
+def generator_bodies(atlas) -> tuple[int, int, int, int]:
+    """The body ids the step generator measures: ``(left foot, right foot, pelvis, torso)``."""
+    return (
+        int(atlas.foot_bodies[0]),
+        int(atlas.foot_bodies[1]),
+        atlas.pelvis_body,
+        atlas.torso_body,
+    )
+
+
 def gait_params(cfg: Config) -> stepgen.GaitParams:
     """The step generator's gait from the config's ``gait`` section."""
     g = cfg.gait
@@ -126,7 +136,7 @@ class StepLevelEnv:
         self.period = self.substeps * self.dt  # simulated seconds per action
         self.max_steps = config.steps.max_actions
         a = self.atlas
-        self.bodies = (int(a.foot_bodies[0]), int(a.foot_bodies[1]), a.pelvis_body, a.torso_body)
+        self.bodies = generator_bodies(a)
         self.layout = high_level_layout() if config.phase == "high_level" else mixed_level_layout()
         self.slices = observe.slices_of(self.layout)
         self.observation_size = sum(size for _, size in self.layout)

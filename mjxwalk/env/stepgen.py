@@ -704,19 +704,63 @@ def _rollout(mjx_model, params, gains, bodies, data, requests, two_steps, n_step
 
     def step(carry, i):
         d, held, vel = carry
-        second = two_steps & (i >= n_first)
-        base = jax.tree.map(lambda x: jnp.where(second, x[1], x[0]), requests)
-        t = jnp.where(second, i - n_first, i).astype(jnp.float32) * dt
-        m, vel = _filtered(gains, dt, measure(mjx_model.body_mass, feet, pelvis, d), vel)
-        ctrl, held = closed_loop_targets(params, gains, base, held, t, dt, m)
+        ctrl, held, vel = control_step(
+            mjx_model.body_mass,
+            params,
+            gains,
+            bodies,
+            requests,
+            two_steps,
+            n_first,
+            dt,
+            d,
+            held,
+            vel,
+            i,
+        )
         d = mjx.step(mjx_model, d.replace(ctrl=ctrl))
         trace = FootstepTrace(d.xpos[pelvis], d.xmat[torso, 2, 2], d.xpos[feet], ctrl, d.qpos)
         return (d, held, vel), trace
 
-    first = jax.tree.map(lambda x: x[0], requests)
-    vel0 = com_state(mjx_model.body_mass, data)[1]
-    (data, _, _), trace = jax.lax.scan(step, (data, first, vel0), jnp.arange(n_steps))
+    (data, _, _), trace = jax.lax.scan(
+        step, control_start(mjx_model.body_mass, data, requests), jnp.arange(n_steps)
+    )
     return data, trace
+
+
+def control_start(body_mass, data, requests):
+    """The ``(data, held, vel)`` carry ``control_step`` starts an action's scan with."""
+    return data, jax.tree.map(lambda x: x[0], requests), com_state(body_mass, data)[1]
+
+
+def control_step(
+    body_mass,
+    params,
+    gains,
+    bodies,
+    requests,
+    two_steps,
+    n_first: int,
+    dt: float,
+    data,
+    held,
+    vel,
+    i,
+):
+    """The servo targets at control step ``i`` of an action of two footsteps (``requests``,
+    leading axis 2): the first for ``n_first`` steps, then, if ``two_steps``, the second from its
+    own start (time reset, feet re-measured), else the first on (its end pose held). ``dt`` is
+    the control period; ``held`` and ``vel`` are the carry (``control_start``).
+
+    Returns ``(ctrl, held, vel)``. Shared by ``_rollout`` (at the physics rate) and
+    ``mjxwalk.shaping.through_actions`` (at the command rate)."""
+    left, right, pelvis, _ = bodies
+    second = jnp.asarray(two_steps) & (i >= n_first)
+    base = jax.tree.map(lambda x: jnp.where(second, x[1], x[0]), requests)
+    t = jnp.where(second, i - n_first, i).astype(jnp.float32) * dt
+    m, vel = _filtered(gains, dt, measure(body_mass, jnp.array([left, right]), pelvis, data), vel)
+    ctrl, held = closed_loop_targets(params, gains, base, held, t, dt, m)
+    return ctrl, held, vel
 
 
 def action_steps(params: GaitParams, dt: float) -> int:
@@ -749,6 +793,15 @@ def action_requests(params: GaitParams, action, crouch_start=0.0) -> tuple[StepR
     return requests._replace(crouch=crouch), is_turn
 
 
+def requests_from(params: GaitParams, bodies, data, action) -> tuple[StepRequest, jax.Array]:
+    """``action_requests`` of ``action`` from the state ``data``: its first footstep starts from
+    the measured crouch (``measured_crouch``)."""
+    left, right, pelvis, _ = bodies
+    feet = jnp.array([left, right])
+    crouch = measured_crouch(params, data.xpos[pelvis, 2], data.xpos[feet, 2])
+    return action_requests(params, action, crouch)
+
+
 def rollout_action(
     mjx_model, params: GaitParams, gains: BalanceGains, bodies, data, action, n_steps: int
 ):
@@ -761,10 +814,7 @@ def rollout_action(
     is re-based on the measured feet as it starts (``track_feet``), and the first one starts from
     the measured crouch (``measured_crouch``), so any action may follow any other.
     """
-    left, right, pelvis, _ = bodies
-    feet = jnp.array([left, right])
-    crouch = measured_crouch(params, data.xpos[pelvis, 2], data.xpos[feet, 2])
-    requests, two_steps = action_requests(params, action, crouch)
+    requests, two_steps = requests_from(params, bodies, data, action)
     return _rollout(
         mjx_model, params, gains, bodies, data, requests, two_steps, n_steps, n_steps // 2
     )

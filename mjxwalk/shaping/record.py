@@ -21,7 +21,7 @@ import jax.numpy as jnp
 
 from mjxwalk.env import macro, stepgen
 from mjxwalk.env.low_level import LowLevelEnv
-from mjxwalk.env.step_level import gait_params
+from mjxwalk.env.step_level import gait_params, generator_bodies
 
 
 class Recording(NamedTuple):
@@ -79,7 +79,7 @@ def record(
     cfg = low.config
     gait, gains = gait_params(cfg), stepgen.BalanceGains()
     a, t = low.atlas, low.tables
-    bodies = (int(a.foot_bodies[0]), int(a.foot_bodies[1]), a.pelvis_body, a.torso_body)
+    bodies = generator_bodies(a)
     n_steps = stepgen.action_steps(gait, low.dt)
     threshold = math.radians(cfg.steps.angle_threshold_deg)
     cos_fall = math.cos(math.radians(cfg.env.fall_tilt_deg))

@@ -26,8 +26,8 @@ import jax.numpy as jnp
 
 from mjxwalk.env import macro, stepgen
 from mjxwalk.env.low_level import LowLevelEnv
-from mjxwalk.env.step_level import gait_params
-from mjxwalk.shaping import convert
+from mjxwalk.env.step_level import gait_params, generator_bodies
+from mjxwalk.shaping import convert, tracking
 from mjxwalk.shaping.record import toward_goal
 
 
@@ -54,7 +54,7 @@ def drive(low: LowLevelEnv, keys: jax.Array, num_actions: int, goals=None) -> Dr
     generator's choice of actions."""
     cfg, t, a = low.config, low.tables, low.atlas
     gait, gains = gait_params(cfg), stepgen.BalanceGains()
-    feet = jnp.array([int(a.foot_bodies[0]), int(a.foot_bodies[1])])
+    bodies = generator_bodies(a)
     period, n_first = low.period, footstep_periods(low)
     joint_range = jnp.asarray(t.walking_range)
     measured_base = cfg.env.command_base == "measured"
@@ -69,14 +69,19 @@ def drive(low: LowLevelEnv, keys: jax.Array, num_actions: int, goals=None) -> Dr
         def period_step(carry, i, requests, two_steps):
             state, held, vel, up = carry
             d = state.data
-            second = two_steps & (i >= n_first)
-            base = jax.tree.map(lambda x: jnp.where(second, x[1], x[0]), requests)
-            time_s = jnp.where(second, i - n_first, i).astype(jnp.float32) * period
-            m = stepgen.measure(body_mass, feet, a.pelvis_body, d)
-            alpha = period / (gains.vel_filter + period)
-            vel = vel + alpha * (m.com_vel - vel)
-            ctrl, held = stepgen.closed_loop_targets(
-                gait, gains, base, held, time_s, period, m._replace(com_vel=vel)
+            ctrl, held, vel = stepgen.control_step(
+                body_mass,
+                gait,
+                gains,
+                bodies,
+                requests,
+                two_steps,
+                n_first,
+                period,
+                d,
+                held,
+                vel,
+                i,
             )
             target = ctrl[t.walking_actuators]
             measured = d.qpos[t.walking_qpos_adr]
@@ -90,7 +95,7 @@ def drive(low: LowLevelEnv, keys: jax.Array, num_actions: int, goals=None) -> Dr
             )
             code = conversion.codes[0]
             state = low.step(state, code)
-            up = up & ~(state.terminal & state.info.fell) & ~state.invalid
+            up = tracking.still_up(up, state)
             out = (
                 code,
                 target,
@@ -104,13 +109,11 @@ def drive(low: LowLevelEnv, keys: jax.Array, num_actions: int, goals=None) -> Dr
             state, last, up = carry
             d = state.data
             chosen = toward_goal(last, low.measure(d, goal).goal_angle, threshold)
-            crouch = stepgen.measured_crouch(gait, d.xpos[a.pelvis_body, 2], d.xpos[feet, 2])
-            requests, two_steps = stepgen.action_requests(gait, chosen, crouch)
-            first = jax.tree.map(lambda x: x[0], requests)
-            vel0 = stepgen.com_state(body_mass, d)[1]
+            requests, two_steps = stepgen.requests_from(gait, bodies, d, chosen)
+            _, held, vel0 = stepgen.control_start(body_mass, d, requests)
             (state, _, _, up), out = jax.lax.scan(
                 lambda c, i: period_step(c, i, requests, two_steps),
-                (state, first, vel0, up),
+                (state, held, vel0, up),
                 jnp.arange(2 * n_first),
             )
             return (state, chosen, up), (chosen, out)

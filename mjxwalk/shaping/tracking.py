@@ -34,8 +34,7 @@ def replay(low: LowLevelEnv, keys: jax.Array, codes: jax.Array) -> Replay:
         def step(carry, code):
             state, up = carry
             state = low.step(state, code)
-            # a fall ends the episode and the env auto-resets: what follows is not the replay
-            up = up & ~(state.terminal & state.info.fell) & ~state.invalid
+            up = still_up(up, state)
             out = (
                 state.data.qpos[t.walking_qpos_adr],
                 up,
@@ -48,6 +47,12 @@ def replay(low: LowLevelEnv, keys: jax.Array, codes: jax.Array) -> Replay:
         return Replay(*out)
 
     return jax.vmap(one)(keys, codes)
+
+
+def still_up(up: jax.Array, state) -> jax.Array:
+    """``up`` after a step that reached ``state``: a fall (or non-finite physics) ends the episode
+    and the env auto-resets, so nothing after it belongs to the walk."""
+    return up & ~(state.terminal & state.info.fell) & ~state.invalid
 
 
 def make_replayer(low: LowLevelEnv):
