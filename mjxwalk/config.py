@@ -292,6 +292,7 @@ class GaitConfig:
     step_height: float = 0.03  # swing foot clearance
     stance_width: float = 0.223  # ankle-to-ankle with the feet side by side (the stand pose's)
     turn_deg: float = 10.0  # heading change of the turns, actions 4 and 5 (Sec. 3.4.1)
+    turn_creep_deg: float = 1.8  # planned this much less: the feet creep it in double support
     shift: float = 1.2  # the centre of mass moves over the stance foot
     lift: float = 0.2  # the swing foot rises
     swing: float = 0.4  # it moves at height
@@ -303,6 +304,7 @@ class GaitConfig:
         _check_range(where, "step_height", self.step_height, 0.0, 0.2, " m")
         _check_range(where, "stance_width", self.stance_width, 0.15, 0.4, " m")
         _check_range(where, "turn_deg", self.turn_deg, 0.0, 45.0, " deg")
+        _check_range(where, "turn_creep_deg", self.turn_creep_deg, 0.0, 10.0, " deg")
         for name in ("shift", "lift", "swing", "place", "shift_back"):
             _check_range(where, name, getattr(self, name), 0.05, 10.0, " s")
 

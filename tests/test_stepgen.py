@@ -5,8 +5,8 @@ program runs every MJX check: 12 random legal sequences of six actions from jitt
 (rows 0-5 start with each of the six actions), a ``jax.vmap`` over the sequences of a
 ``jax.lax.scan`` of ``stepgen.rollout_action`` over their actions. It asserts the weight shift
 that starts every footstep, that no sequence falls, that a forward step pair advances the pelvis
-by ``step_length`` (+-20%) and that a turn from the stand turns it by ``turn_angle`` (+-3
-degrees). Turns after other actions overshoot (up to 14 degrees): a strict ``xfail``. Twelve
+by ``step_length`` (+-20%) and that every turn, from the stand or after any other action, turns
+it by ``turn_angle`` (+-3 degrees; planned ``turn_creep`` less, for the feet's creep). Twelve
 sequences, not twenty, to keep this file near 90 s on a 2-core CPU; ``benchmarks/stepgen_actions.py
 --random 20`` runs more. docs/step-generator.md has the measurements.
 """
@@ -209,10 +209,13 @@ def test_action_mapping_follows_the_paper():
         else:
             sign = 1.0 if action == 4 else -1.0
             assert swings.tolist() == ([0, 1] if action == 4 else [1, 0])  # lead with that side
-            assert step[0, 2] == pytest.approx(sign * PARAMS.turn_angle)
+            # Planned turn_creep short of turn_angle: the feet creep the rest in MJX.
+            planned = PARAMS.turn_angle - PARAMS.turn_creep
+            assert PARAMS.turn_creep == pytest.approx(math.radians(1.8))
+            assert step[0, 2] == pytest.approx(sign * planned)
             # The second foot ends at its home beside the turned first one, turned alike.
             np.testing.assert_allclose(requests.start[1] + requests.step[1], 0.0, atol=1e-6)
-            assert float(requests.start[1, 2]) == pytest.approx(-sign * PARAMS.turn_angle)
+            assert float(requests.start[1, 2]) == pytest.approx(-sign * planned)
 
 
 # --- MJX ---------------------------------------------------------------------------------------
@@ -354,11 +357,6 @@ def test_a_step_pair_advances_by_step_length_and_a_turn_turns_by_turn_angle(acti
     assert per["turn"][5, 0] == pytest.approx(-turn_deg, abs=3.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a turn after another action overshoots by up to 4 degrees (both feet twist on the "
-    "floor in the turn's direction): see docs/step-generator.md",
-)
 def test_every_turn_turns_by_turn_angle(action_rollout):
     per = action_rollout["per_action"]
     turn_deg = math.degrees(PARAMS.turn_angle)

@@ -76,6 +76,7 @@ def gait_params(cfg: Config) -> stepgen.GaitParams:
         step_height=g.step_height,
         stance_width=g.stance_width,
         turn_angle=math.radians(g.turn_deg),
+        turn_creep=math.radians(g.turn_creep_deg),
         shift=g.shift,
         lift=g.lift,
         swing=g.swing,

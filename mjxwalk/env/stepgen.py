@@ -107,6 +107,9 @@ class GaitParams:
       stance_width: lateral distance between the two ankle points when the feet are side by side;
         the ``stand`` keyframe's is 0.223.
       turn_angle: yaw change of the turning actions (``turn_requests``).
+      turn_creep: how much less than ``turn_angle`` ``action_requests`` plans a turn for: the
+        feet creep in torsion while both are down (the weight shift and the touchdowns), which
+        adds about that much to every turn in MJX.
       shift: duration of the CoM shift onto the stance foot.
       lift: duration of the swing foot's rise.
       swing: duration of its move at height.
@@ -130,6 +133,7 @@ class GaitParams:
     step_height: float = 0.03
     stance_width: float = 0.223
     turn_angle: float = math.radians(10.0)
+    turn_creep: float = math.radians(1.8)
     shift: float = 1.2
     lift: float = 0.2
     swing: float = 0.4
@@ -786,7 +790,8 @@ def action_requests(params: GaitParams, action, crouch_start=0.0) -> tuple[StepR
     action = jnp.asarray(action, jnp.int32)
     step = paper_request(params, jnp.minimum(action, 3))
     step = jax.tree.map(lambda x: jnp.stack([x, x]), step)
-    turn = turn_requests(params, jnp.where(action == 4, 1.0, -1.0), from_stand=False)
+    planned = dataclasses.replace(params, turn_angle=params.turn_angle - params.turn_creep)
+    turn = turn_requests(planned, jnp.where(action == 4, 1.0, -1.0), from_stand=False)
     is_turn = action >= 4
     requests = jax.tree.map(lambda a, b: jnp.where(is_turn, b, a), step, turn)
     crouch = requests.crouch.at[0, 0].set(jnp.asarray(crouch_start, jnp.float32))
