@@ -47,8 +47,9 @@ Feedback used in MJX, all in ``closed_loop_targets``, at every physics step (5 m
 Status (measured with ``benchmarks/stepgen_actions.py``, docs/step-generator.md): the plan, the IK
 and the action plumbing are tested and exact, and in MJX the actions walk: 20 of 20 random legal
 sequences of six actions from jittered ``stand`` states stayed up, a forward step pair (0 then 3)
-advances the pelvis 0.19 m. The turns overshoot (9.5 to 13.9 degrees either way instead of 10):
-both feet twist on the floor by 1-3 degrees per footstep in the swing's direction. What made it
+advances the pelvis 0.19 m, and every turn lands at 10 +- 3 degrees (8.2 to 12.6 either way): both
+feet twist on the floor by 1-3 degrees per footstep in the swing's direction, so a turn is planned
+``turn_creep`` (1.8 degrees) short of ``turn_angle`` (``action_requests``). What made it
 work is the foot contact (``assets/atlas/atlas.xml``): corner spheres instead of the sole boxes,
 whose MJX plane-box collision keeps only the corners within 1 mm of the deepest one (a tilted foot
 stood on one corner), and an overdamped contact (``solref 0.01 2``), without which the stance foot
