@@ -4,6 +4,9 @@
 #   bash benchmarks/device_session.sh train   # Figure 14 pair + high level, side by side
 #   bash benchmarks/device_session.sh bench   # updates_per_second + sharding_overhead
 #   bash benchmarks/device_session.sh resume  # more high-level updates on a warm machine
+#   bash benchmarks/device_session.sh one     # when one call is all there is: bench at 4,096
+#                                             # envs (BENCH_S 230 s), then the Figure 14 pair
+#                                             # alone (TRAIN_S 260 s; HIGH=1 adds the high level)
 #
 # The machine has Python 3.12 with jax, flax, optax, chex and orbax but no mujoco: the wheels in
 # .whl/ (mujoco, mujoco-mjx 3.17.0 and their small extras) travel with the call (carry ".whl").
@@ -35,6 +38,13 @@ tar_runs() {  # one tar per run folder; the replay memory and env states were ne
     for d in runs/gpu-*; do [ -d "$d" ] && tar czf "$OUT/$(basename "$d").tgz" -C runs "$(basename "$d")"; done
 }
 
+if [ "$stage" = one ]; then
+    timeout -k 20 "${BENCH_S:-230}" "$py" benchmarks/updates_per_second.py --batch-sizes "${BATCHES:-4096}" \
+        --baseline-steps 4 --json "$OUT/ups.json" 2>&1 | tee "$OUT/ups.log"
+    stage=train TRAIN_S=${TRAIN_S:-260} LOW_UPDATES=${LOW_UPDATES:-1184} KILL_S=${KILL_S:-60}
+    HIGH=${HIGH:-0} LOW_ITERS=${LOW_ITERS:-15} LOW_CKPT=${LOW_CKPT:-1}  # high level: on the CPU
+fi
+
 case $stage in
 train)
     # Three runs share the GPU (each held to 30% of its memory). The two low-level runs are the
@@ -44,21 +54,23 @@ train)
     # action. A TERM at TRAIN_S makes any run still going save a checkpoint and stop.
     export XLA_PYTHON_CLIENT_MEM_FRACTION=0.3
     T=${TRAIN_S:-420}
-    low="$small --set train.updates_per_iteration=16 --set train.iterations_per_chunk=25"
-    low="$low --set train.checkpoint_every=4"
+    low="$small --set train.updates_per_iteration=16 --set train.iterations_per_chunk=${LOW_ITERS:-25}"
+    low="$low --set train.checkpoint_every=${LOW_CKPT:-4}"
     low="$low --set train.total_updates=${LOW_UPDATES:-3200}"
-    timeout -k 120 -s TERM "$T" "$py" -m mjxwalk.train --config configs/low_level.yaml \
+    timeout -k "${KILL_S:-120}" -s TERM "$T" "$py" -m mjxwalk.train --config configs/low_level.yaml \
         --run-dir runs/gpu-low-epsilon $low ${EXTRA:-} > "$OUT/low_epsilon.log" 2>&1 &
     pids="$!"
-    timeout -k 120 -s TERM "$T" "$py" -m mjxwalk.train --config configs/low_level_shaping.yaml \
+    timeout -k "${KILL_S:-120}" -s TERM "$T" "$py" -m mjxwalk.train --config configs/low_level_shaping.yaml \
         --run-dir runs/gpu-low-shaping $low --set shaping.demo_file=.gpu/demos_2hz.npz ${EXTRA:-} \
         > "$OUT/low_shaping.log" 2>&1 &
     pids="$pids $!"
-    timeout -k 120 -s TERM "$T" "$py" -m mjxwalk.train --config configs/high_level.yaml \
-        --run-dir runs/gpu-high $small --set env.num_envs=2048 \
-        --set train.updates_per_iteration=256 --set train.iterations_per_chunk=2 \
-        --set train.checkpoint_every=2 ${EXTRA:-} > "$OUT/high.log" 2>&1 &
-    pids="$pids $!"
+    if [ "${HIGH:-1}" = 1 ]; then
+        timeout -k "${KILL_S:-120}" -s TERM "$T" "$py" -m mjxwalk.train --config configs/high_level.yaml \
+            --run-dir runs/gpu-high $small --set env.num_envs=2048 \
+            --set train.updates_per_iteration=256 --set train.iterations_per_chunk=2 \
+            --set train.checkpoint_every=2 ${EXTRA:-} > "$OUT/high.log" 2>&1 &
+        pids="$pids $!"
+    fi
     # shellcheck disable=SC2086
     wait $pids
     tar_runs
