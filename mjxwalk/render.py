@@ -13,10 +13,12 @@ imageio-ffmpeg, whose wheel brings its own ffmpeg, so no system ffmpeg is needed
 
 from __future__ import annotations
 
+import gc
 import importlib
 import importlib.util
 import math
 import os
+import sys
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -107,16 +109,39 @@ def make_renderer(model, gl: str, width: int = WIDTH, height: int = HEIGHT):
     """
     import mujoco
 
+    # A GL context whose __init__ failed raises AttributeError from its __del__ when it is freed
+    # (mujoco's OSMesa and EGL GLContext), which Python prints as a traceback under our one-line
+    # error; the hook drops exactly that report while the failed attempt is freed.
+    previous = sys.unraisablehook
+    sys.unraisablehook = _drop_failed_gl_context(previous)
     try:
-        _activate_gl(gl)
-        return mujoco.Renderer(model, height=height, width=width)
-    except Exception as err:  # every GL failure has the same fix for the user
-        reason = str(err).splitlines()[0] if str(err).strip() else type(err).__name__
-        hint = _GL_HINTS.get(gl, "set MUJOCO_GL to egl or osmesa")
-        raise UserError(
-            f"--video: cannot create the OpenGL context with MUJOCO_GL={gl}"
-            f" ({type(err).__name__}: {reason[:120]}); {hint}"
-        ) from None
+        try:
+            _activate_gl(gl)
+            return mujoco.Renderer(model, height=height, width=width)
+        except Exception as err:  # every GL failure has the same fix for the user
+            reason = str(err).splitlines()[0] if str(err).strip() else type(err).__name__
+            hint = _GL_HINTS.get(gl, "set MUJOCO_GL to egl or osmesa")
+            message = (
+                f"--video: cannot create the OpenGL context with MUJOCO_GL={gl}"
+                f" ({type(err).__name__}: {reason[:120]}); {hint}"
+            )
+        gc.collect()
+    finally:
+        sys.unraisablehook = previous
+    raise UserError(message)
+
+
+def _drop_failed_gl_context(previous):
+    """An ``unraisablehook`` that drops a GL context's AttributeError in ``__del__`` and passes
+    anything else on to ``previous``."""
+
+    def hook(unraisable) -> None:
+        where = repr(getattr(unraisable, "object", None))
+        if isinstance(unraisable.exc_value, AttributeError) and "GLContext" in where:
+            return
+        previous(unraisable)
+
+    return hook
 
 
 def trial_frames(qpos0: np.ndarray, trace: np.ndarray, actions: int) -> np.ndarray:

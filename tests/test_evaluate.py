@@ -322,6 +322,8 @@ def test_video_writes_the_trial_as_mp4(evaluated, runs, tmp_path):
     for gl in (None, "egl"):
         result = evaluate_cli(*args, env_changes={"MUJOCO_GL": gl})
         if result.returncode == 2 and "cannot create the OpenGL context" in result.stderr:
+            # one line: no traceback from the failed context's __del__ under it
+            assert result.stderr.strip().count("\n") == 0, result.stderr
             failures.append(result.stderr.strip())
             continue
         break
