@@ -13,6 +13,7 @@ import re
 import shutil
 import subprocess
 import sys
+import types
 
 import jax
 import jax.numpy as jnp
@@ -345,6 +346,23 @@ def test_video_writes_the_trial_as_mp4(evaluated, runs, tmp_path):
 
 
 # --- pure pieces -------------------------------------------------------------------------------
+
+
+def test_the_gl_hook_drops_only_a_failed_contexts_attribute_error():
+    class GLContext:
+        def __del__(self):
+            pass
+
+    passed_on = []
+    hook = render._drop_failed_gl_context(passed_on.append)
+    reports = [
+        (AttributeError("'GLContext' object has no attribute '_context'"), GLContext.__del__),
+        (RuntimeError("something else"), GLContext.__del__),
+        (AttributeError("elsewhere"), len),
+    ]
+    for exc_value, obj in reports:
+        hook(types.SimpleNamespace(exc_value=exc_value, object=obj))
+    assert [str(u.exc_value) for u in passed_on] == ["something else", "elsewhere"]
 
 
 def test_gl_backend_choice():
