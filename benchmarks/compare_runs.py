@@ -24,21 +24,16 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from mjxwalk.cli import UserError, run_main  # noqa: E402
+from mjxwalk.metrics_log import read_jsonl  # noqa: E402
 
 PROG = "compare_runs"
 
 
 def _read_jsonl(path: Path) -> list[dict]:
+    """``metrics_log.read_jsonl``, with the error saying which run folder lacks the file."""
     if not path.is_file():
         raise UserError(f"{path} is missing: is {path.parent} a run folder?")
-    rows = []
-    for n, line in enumerate(path.read_text().splitlines(), 1):
-        if line.strip():
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError as err:
-                raise UserError(f"{path} line {n} is not JSON ({err.msg})") from None
-    return rows
+    return read_jsonl(path)
 
 
 def _mean(values) -> float:
