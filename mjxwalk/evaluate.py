@@ -9,9 +9,9 @@ It restores a checkpoint of the run (the latest, or ``--step N``) with the run's
 from a fresh start pose towards a fresh random goal on the ``env.goal_square``. The agent acts
 greedily (no exploration) with the learned parameters. A trial is the first episode of its env:
 it ends when the robot falls, reaches the goal, hits the time limit, when its physics goes
-non-finite, or when ``--max-seconds`` of simulated time have passed (``cut``). All trials run in
-one jitted ``lax.while_loop`` that stops once every trial has ended; what an env does after its
-first episode is masked out.
+non-finite, or when ``--max-seconds`` of simulated time have passed (``cut``). All trials run
+together in jitted ``lax.while_loop`` segments, with a progress line after each, that stop once
+every trial has ended; what an env does after its first episode is masked out.
 
 It prints one row per trial, the columns of the paper's Figure 13 extended (reached goal,
 dangerous actions attempted, fell and when, actions performed, final distance to the goal,
@@ -36,7 +36,8 @@ import dataclasses
 import json
 import logging
 import math
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -229,18 +230,36 @@ def eval_steps(max_seconds: float | None, episode_seconds: float, period: float)
     return max(1, math.ceil(seconds / period - 1e-9))
 
 
-def make_rollout(trainer, num_trials: int, max_steps: int, every: int):
-    """The jittable ``rollout(params, key, video_trial) -> dict`` of ``num_trials`` trials.
+#: How many progress lines a long evaluation prints: the loop runs in this many segments.
+PROGRESS_SEGMENTS = 10
+
+
+@dataclasses.dataclass(frozen=True)
+class Rollout:
+    """The trials as three pure functions, so the host can report progress between segments.
+
+    ``start(key, video_trial) -> carry`` resets the trials; ``advance(params, carry, until) ->
+    carry`` steps them until env step ``until`` or until every trial has ended;
+    ``result(carry) -> dict`` reads the outcome. Segments end the same as one loop would: each
+    env step's key is ``fold_in(act_key, t)``, whatever segment it falls in.
+    """
+
+    start: Callable
+    advance: Callable
+    result: Callable
+
+
+def make_rollout(trainer, num_trials: int, max_steps: int, every: int) -> Rollout:
+    """The ``Rollout`` of ``num_trials`` trials of at most ``max_steps`` env steps.
 
     Every trial steps with ``step_traced`` so that the program, and so the table, is the same
     with or without ``--video``; only ``video_trial``'s poses are kept, (max_steps,
     substeps // every, nq), a few MB at the 10-minute limit.
 
-    Returns:
-        A dict of arrays: ``ended``, ``steps``, ``fell``, ``reached_goal``, ``truncated``,
-        ``invalid``, ``total_return``, ``distance`` (the first episode's outcome, (N,));
-        ``goal`` (N, 2) and ``start_distance`` (N,); ``qpos0`` and ``trace`` of the video
-        trial; ``iterations`` (env steps the loop ran).
+    ``result`` returns a dict of arrays: ``ended``, ``steps``, ``fell``, ``reached_goal``,
+    ``truncated``, ``invalid``, ``total_return``, ``distance``, ``dangerous`` (the first
+    episode's outcome, (N,)); ``goal`` (N, 2) and ``start_distance`` (N,); ``qpos0`` and
+    ``trace`` of the video trial; ``iterations`` (env steps the loop ran); ``first_action``.
     """
     import jax
     import jax.numpy as jnp
@@ -261,19 +280,30 @@ def make_rollout(trainer, num_trials: int, max_steps: int, every: int):
             "dangerous": state.info.dangerous,
         }
 
-    def rollout(params, key, video_trial):
+    def start(key, video_trial):
         reset_key, act_key = jax.random.split(key)
-        start = jax.vmap(env.reset)(jax.random.split(reset_key, num_trials))
-        nq = start.data.qpos.shape[-1]
-        trace = jnp.zeros((max_steps, frames, nq), start.data.qpos.dtype)
+        state = jax.vmap(env.reset)(jax.random.split(reset_key, num_trials))
+        nq = state.data.qpos.shape[-1]
+        return {
+            "t": jnp.int32(0),
+            "state": state,
+            "outcome": outcome_of(state),
+            "trace": jnp.zeros((max_steps, frames, nq), state.data.qpos.dtype),
+            "first_action": jnp.zeros(num_trials, trainer.space.dtype),
+            "act_key": act_key,
+            "video_trial": video_trial,
+            "goal": state.goal,
+            "start_distance": state.start_distance,
+            "qpos0": state.data.qpos[video_trial],
+        }
 
-        def cond(carry):
-            t, _, outcome, _, _ = carry
-            return (t < max_steps) & ~jnp.all(outcome["ended"])
+    def advance(params, carry, until):
+        def cond(c):
+            return (c["t"] < jnp.minimum(until, max_steps)) & ~jnp.all(c["outcome"]["ended"])
 
-        def body(carry):
-            t, state, outcome, trace, first_action = carry
-            key = jax.random.fold_in(act_key, t)
+        def body(c):
+            t, state = c["t"], c["state"]
+            key = jax.random.fold_in(c["act_key"], t)
             acted = trainer.act(params, state, key, t, explore_on=False)
             action, attempted = acted.action, acted.attempted
             state, qpos = jax.vmap(lambda s, a, d: env.step_traced(s, a, every, d))(
@@ -281,28 +311,61 @@ def make_rollout(trainer, num_trials: int, max_steps: int, every: int):
             )
             # A trial's outcome is frozen at its first end; after it the env plays its next
             # episode (auto-reset), which no row reports.
-            frozen = outcome["ended"]
+            frozen = c["outcome"]["ended"]
             outcome = jax.tree.map(
-                lambda old, new: jnp.where(frozen, old, new), outcome, outcome_of(state)
+                lambda old, new: jnp.where(frozen, old, new), c["outcome"], outcome_of(state)
             )
-            trace = trace.at[t].set(qpos[video_trial])
-            first_action = jnp.where(t == 0, action, first_action)
-            return t + 1, state, outcome, trace, first_action
+            return {
+                **c,
+                "t": t + 1,
+                "state": state,
+                "outcome": outcome,
+                "trace": c["trace"].at[t].set(qpos[c["video_trial"]]),
+                "first_action": jnp.where(t == 0, action, c["first_action"]),
+            }
 
-        no_action = jnp.zeros(num_trials, trainer.space.dtype)
-        carry = (jnp.int32(0), start, outcome_of(start), trace, no_action)
-        iterations, _, outcome, trace, first_action = jax.lax.while_loop(cond, body, carry)
+        return jax.lax.while_loop(cond, body, carry)
+
+    def result(carry):
         return {
-            **outcome,
-            "goal": start.goal,
-            "start_distance": start.start_distance,
-            "qpos0": start.data.qpos[video_trial],
-            "trace": trace,
-            "iterations": iterations,
-            "first_action": first_action,
+            **carry["outcome"],
+            "goal": carry["goal"],
+            "start_distance": carry["start_distance"],
+            "qpos0": carry["qpos0"],
+            "trace": carry["trace"],
+            "iterations": carry["t"],
+            "first_action": carry["first_action"],
         }
 
-    return rollout
+    return Rollout(start=start, advance=advance, result=result)
+
+
+def run_trials(rollout: Rollout, params, key, video_trial: int, max_steps: int, log=print):
+    """Runs the trials to their end in ``PROGRESS_SEGMENTS`` jitted segments, logging the
+    compile time and, between segments, how far the trials have got. Returns ``result`` as
+    NumPy arrays."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    began = time.monotonic()
+    carry = jax.jit(rollout.start)(key, jnp.int32(video_trial))
+    advance = jax.jit(rollout.advance).lower(params, carry, jnp.int32(0)).compile()
+    log(f"compiled in {time.monotonic() - began:.1f} s", flush=True)
+    began = time.monotonic()
+    segment = max(1, math.ceil(max_steps / PROGRESS_SEGMENTS))
+    while True:
+        until = min(int(carry["t"]) + segment, max_steps)
+        carry = advance(params, carry, jnp.int32(until))
+        done, ended = int(carry["t"]), np.asarray(carry["outcome"]["ended"])
+        if done >= max_steps or ended.all():
+            break
+        log(
+            f"  {done}/{max_steps} actions: {int(ended.sum())}/{ended.size} trials ended"
+            f" ({time.monotonic() - began:.0f} s)",
+            flush=True,
+        )
+    return jax.tree.map(np.asarray, rollout.result(carry))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -497,8 +560,6 @@ def evaluate(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace, cfg, run, video: _Video | None) -> int:
     import jax
-    import jax.numpy as jnp
-    import numpy as np
 
     from mjxwalk import render
     from mjxwalk.jax_setup import enable_compilation_cache
@@ -517,10 +578,11 @@ def _evaluate(args: argparse.Namespace, cfg, run, video: _Video | None) -> int:
         f" {max_steps * env.period:g} s each ({max_steps} actions of {env.period:g} s)",
         flush=True,
     )
-    rollout = jax.jit(make_rollout(policy.trainer, args.episodes, max_steps, every))
+    rollout = make_rollout(policy.trainer, args.episodes, max_steps, every)
     # the video trial is an argument, not a constant, so every choice shares one program
-    out = rollout(policy.params, jax.random.PRNGKey(args.seed), jnp.int32(args.video_trial))
-    out = jax.tree.map(np.asarray, out)
+    out = run_trials(
+        rollout, policy.params, jax.random.PRNGKey(args.seed), args.video_trial, max_steps
+    )
     rows = trial_rows(out, env.period)
     summary = summarise(rows)
     print(format_table(rows))

@@ -194,6 +194,14 @@ def test_table_summary_and_json_agree(evaluated):
     assert f"mean actions before fall {s['actions_before_fall_mean']:.2f}" in line
     assert f"mean reward {s['return_mean']:.4f}" in line
 
+    # a progress line after each one-action segment until every trial has ended
+    assert re.search(r"^compiled in \d+\.\d s$", stdout, re.M)
+    progress = re.findall(r"^  (\d+)/6 actions: (\d+)/4 trials ended \(\d+ s\)$", stdout, re.M)
+    lengths = [t["actions"] for t in trials]
+    assert [(int(a), int(e)) for a, e in progress] == [
+        (k, sum(n <= k for n in lengths)) for k in range(1, max(lengths))
+    ]
+
 
 def test_step_loads_that_checkpoint(evaluated, runs, tmp_path):
     result = evaluate_cli(
@@ -396,6 +404,65 @@ def test_eval_steps():
     assert evaluate.eval_steps(3.0, 600.0, 0.5) == 6
     assert evaluate.eval_steps(3.2, 600.0, 0.5) == 7  # whole command periods, rounded up
     assert evaluate.eval_steps(900.0, 600.0, 0.5) == 1200  # never past the env's own limit
+
+
+def _toy_rollout(lengths, max_steps):
+    """A ``Rollout`` with the real one's carry keys whose trial i ends after ``lengths[i]`` steps;
+    each step adds a draw of ``fold_in(act_key, t)``, so the sum records every key used."""
+    lengths = jnp.asarray(lengths)
+
+    def start(key, video_trial):
+        return {
+            "t": jnp.int32(0),
+            "total": jnp.zeros(lengths.shape),
+            "outcome": {"ended": jnp.zeros(lengths.shape, bool)},
+            "act_key": key,
+        }
+
+    def advance(params, carry, until):
+        def cond(c):
+            return (c["t"] < jnp.minimum(until, max_steps)) & ~jnp.all(c["outcome"]["ended"])
+
+        def body(c):
+            draw = jax.random.uniform(jax.random.fold_in(c["act_key"], c["t"]), lengths.shape)
+            live = ~c["outcome"]["ended"]
+            return {
+                **c,
+                "t": c["t"] + 1,
+                "total": c["total"] + jnp.where(live, params * draw, 0.0),
+                "outcome": {"ended": c["outcome"]["ended"] | (c["t"] + 1 >= lengths)},
+            }
+
+        return jax.lax.while_loop(cond, body, carry)
+
+    return evaluate.Rollout(start=start, advance=advance, result=lambda c: c)
+
+
+@pytest.mark.parametrize(
+    "lengths, max_steps, ran, lines",
+    [
+        (
+            [3, 7, 25],
+            30,
+            25,
+            ["  3/30", "  6/30", "  9/30", "  12/30", "  15/30", "  18/30", "  21/30", "  24/30"],
+        ),
+        ([50, 50], 12, 12, ["  2/12", "  4/12", "  6/12", "  8/12", "  10/12"]),
+    ],
+)
+def test_segments_end_as_one_loop_and_report_progress(lengths, max_steps, ran, lines):
+    rollout = _toy_rollout(lengths, max_steps)
+    key = jax.random.PRNGKey(7)
+    logged = []
+    out = evaluate.run_trials(
+        rollout, 2.0, key, 0, max_steps, log=lambda line, flush: logged.append(line)
+    )
+    whole = rollout.advance(2.0, rollout.start(key, 0), max_steps)
+    assert int(out["t"]) == int(whole["t"]) == ran
+    np.testing.assert_array_equal(out["total"], np.asarray(whole["total"]))
+    assert out["outcome"]["ended"].tolist() == [n <= max_steps for n in lengths]
+    assert logged[0].startswith("compiled in ")
+    assert [line.split(" actions")[0] for line in logged[1:]] == lines
 
 
 def _outcome(**columns):
