@@ -107,7 +107,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--video",
         metavar="FILE",
-        help="render one trial to an MP4 (40 fps; about 0.07 s a frame on a CPU)",
+        help="render one trial to an MP4 (25-40 fps, real time; about 0.07 s a frame on a CPU)",
     )
     parser.add_argument(
         "--video-trial",
