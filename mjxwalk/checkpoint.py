@@ -16,7 +16,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-from mjxwalk.cli import UserError
+from mjxwalk.errors import UserError
 
 # Orbax keeps a single saved item in this sub-folder of each step's folder.
 _ITEM = "default"

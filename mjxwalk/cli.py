@@ -5,6 +5,10 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 
+from mjxwalk.errors import ConfigError, UserError
+
+__all__ = ["EXIT_USAGE", "UserError", "add_override_flag", "run_main"]
+
 EXIT_USAGE = 2
 
 
@@ -20,14 +24,8 @@ def add_override_flag(parser, help_text: str = "override one config value (repea
     )
 
 
-class UserError(Exception):
-    """Something the user can fix (a path, a flag, a config value), described in one line."""
-
-
 def run_main(main: Callable[[], int], prog: str) -> None:
     """Runs ``main`` and turns user errors and Ctrl-C into a message and a non-zero exit."""
-    from mjxwalk.config import ConfigError
-
     try:
         code = main()
     except (UserError, ConfigError) as err:

@@ -16,12 +16,9 @@ from typing import Any
 import yaml
 
 from mjxwalk.atlas import CONTACT_SETS
+from mjxwalk.errors import ConfigError
 
 PHASES = ("high_level", "mixed_level", "low_level")
-
-
-class ConfigError(ValueError):
-    """A configuration problem, described in one line."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -16,7 +16,8 @@ import json
 from pathlib import Path
 
 from mjxwalk import config as config_lib
-from mjxwalk.cli import UserError, add_override_flag, run_main
+from mjxwalk.cli import add_override_flag, run_main
+from mjxwalk.errors import UserError
 
 
 def parse_args(argv=None) -> argparse.Namespace:

@@ -19,7 +19,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from mjxwalk.cli import UserError
+from mjxwalk.errors import UserError
 
 # ---------------------------------------------------------------------------------------------
 # JSON lines

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjxwalk.cli import UserError
+from mjxwalk.errors import UserError
 
 #: Frame size (pixels); both are multiples of 16, which H.264 encoders want.
 WIDTH, HEIGHT = 640, 480

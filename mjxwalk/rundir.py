@@ -29,7 +29,7 @@ from typing import Any
 
 import yaml
 
-from mjxwalk.cli import UserError
+from mjxwalk.errors import UserError
 
 _STAMP = "%Y%m%d-%H%M%S"
 

@@ -26,7 +26,8 @@ import time
 from pathlib import Path
 
 from mjxwalk import config as config_lib
-from mjxwalk.cli import UserError, add_override_flag, run_main
+from mjxwalk.cli import add_override_flag, run_main
+from mjxwalk.errors import UserError
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 #: Keys that may differ between a run's saved config and the one given with --resume.

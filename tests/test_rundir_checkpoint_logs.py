@@ -25,7 +25,7 @@ from flax import struct as flax_struct
 from mjxwalk import config as config_lib
 from mjxwalk import rundir as rundir_lib
 from mjxwalk.checkpoint import Checkpoints
-from mjxwalk.cli import UserError
+from mjxwalk.errors import UserError
 from mjxwalk.metrics_log import (
     JsonlWriter,
     Progress,

@@ -85,7 +85,7 @@ def test_a_saved_set_loads_back_only_for_its_config(tmp_path, replayed):
     assert back.tracking == demos.tracking
     other = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, control_hz=2.0))
     other = dataclasses.replace(other, shaping=_one_demo(cfg))
-    from mjxwalk.cli import UserError
+    from mjxwalk.errors import UserError
 
     with pytest.raises(UserError, match=r"was made for control_hz 100\.0, but the config has 2\.0"):
         demo_set.load(path, other)

@@ -26,9 +26,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxwalk.cli import UserError
 from mjxwalk.config import Config
 from mjxwalk.env.low_level import LowLevelEnv
+from mjxwalk.errors import UserError
 from mjxwalk.shaping import convert, record, through_actions, tracking
 
 FILE_NAME = "demos.npz"
