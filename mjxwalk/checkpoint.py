@@ -1,22 +1,32 @@
 """Saving and restoring the training state with orbax, with one-line errors for the user.
 
-The state is any pytree of arrays (flax struct dataclasses, dicts, tuples) with leaves of any
-dtype, PRNG keys included (raw ``uint32`` keys, or typed keys, which orbax records as such).
-A restored state is bit-identical to the saved one, dtypes included; every array leaf comes back
-as a ``jax.Array`` on the default device and Python scalars as Python scalars.
+``Checkpoints`` stores any pytree of arrays (flax struct dataclasses, dicts, tuples) with leaves
+of any dtype, PRNG keys included (raw ``uint32`` keys, or typed keys, which orbax records as
+such). A restored state is bit-identical to the saved one, dtypes included; every array leaf comes
+back as a ``jax.Array`` on the default device and Python scalars as Python scalars.
+
+``save_state``, ``restore_state`` and ``restore_policy`` apply it to the trainer's
+``TrainState``: lean checkpoints (without the replay memory or the env states, as the config
+says), any device count on either side, and the parameters alone for evaluation.
 """
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
+from mjxwalk import parallel
 from mjxwalk.errors import UserError
+
+if TYPE_CHECKING:  # annotations only: the trainer imports this module
+    from mjxwalk.config import Config
+    from mjxwalk.trainer import Trainer, TrainState
 
 # Orbax keeps a single saved item in this sub-folder of each step's folder.
 _ITEM = "default"
@@ -39,7 +49,7 @@ class Checkpoints:
         multiprocessing = ocp.options.MultiprocessingOptions()
         if jax.process_count() > 1:
             # In a multi-host run each process has a manager of its own: process 0 alone saves
-            # (the state gathered to it, mjxwalk.trainer.save_state), and every process restores
+            # (the state gathered to it, save_state), and every process restores
             # its own shards; no manager waits on another process.
             me = jax.process_index()
             multiprocessing = ocp.options.MultiprocessingOptions(
@@ -200,6 +210,88 @@ class Checkpoints:
 
     def __exit__(self, *exc_info) -> None:
         self.close()
+
+
+# --- the training state ---------------------------------------------------------------------
+
+
+def _strip_empty(tree):
+    """Orbax cannot store arrays with no elements (MJX data has several): drop them."""
+    return jax.tree.map(lambda x: None if np.prod(x.shape) == 0 else x, tree)
+
+
+def _fill_empty(stripped, template):
+    """Puts back the empty arrays ``_strip_empty`` dropped, from the abstract state (with its
+    sharding, where it has one)."""
+    leaves, treedef = jax.tree.flatten(template)
+    kept = iter(jax.tree.leaves(stripped))
+
+    def empty(leaf):
+        sharding = getattr(leaf, "sharding", None)
+        make = lambda: jnp.zeros(leaf.shape, leaf.dtype)  # noqa: E731
+        return jax.jit(make, out_shardings=sharding)() if sharding is not None else make()
+
+    out = [empty(leaf) if np.prod(leaf.shape) == 0 else next(kept) for leaf in leaves]
+    return treedef.unflatten(out)
+
+
+def _lean(state, cfg: Config):
+    """``state`` without the parts the config leaves out of checkpoints."""
+    if not cfg.train.save_replay:
+        state = state.replace(replay=None)
+    if not cfg.train.save_env_state:
+        state = state.replace(env=None)
+    return state
+
+
+def save_state(ckpts, state: TrainState, cfg: Config) -> None:
+    """Saves the state under its update count, without the replay memory when
+    ``train.save_replay`` is false (a resumed run refills it) and without the env states when
+    ``train.save_env_state`` is false (a resumed run starts fresh episodes).
+
+    The arrays are saved whole, whatever the device count, so any device count can restore them
+    (``restore_state`` re-shards them). In a multi-host run every process must call this (the
+    sharded arrays are gathered first), and only process 0 writes."""
+    lean = parallel.to_host(_strip_empty(_lean(state, cfg)))
+    if parallel.is_writer():
+        ckpts.save(int(state.updates), lean)
+
+
+def restore_state(
+    ckpts, abstract: TrainState, trainer: Trainer, cfg: Config, step=None, *, refill=True
+):
+    """The state of checkpoint ``step`` (the latest when None), shaped like ``abstract``.
+
+    With ``abstract`` from ``Trainer.abstract_state`` each array is read straight into this
+    trainer's sharding (orbax reads each device's slice), so a checkpoint written on any device
+    count resumes on any other that divides the batch sizes.
+
+    With ``refill`` false, the parts the config leaves out of checkpoints stay None (evaluation
+    needs only the parameters, and a fresh replay memory and env batch cost memory and a compile).
+    """
+    template = _lean(abstract, cfg)
+    restored = _fill_empty(ckpts.restore(_strip_empty(template), step), template)
+    if not refill or (cfg.train.save_replay and cfg.train.save_env_state):
+        return restored
+    # The left-out parts come from a fresh init; its key is derived from the restored one, so a
+    # resumed run's new episodes differ from the first run's.
+    fresh = trainer.jit_init()(jax.random.fold_in(restored.key, 1))
+    if not cfg.train.save_replay:
+        restored = restored.replace(replay=fresh.replay)
+    if not cfg.train.save_env_state:
+        restored = restored.replace(env=fresh.env)
+    return restored
+
+
+def restore_policy(ckpts, abstract: TrainState, step=None) -> TrainState:
+    """The parameters and counters of checkpoint ``step`` (the latest when None), read without
+    the replay memory and the env states (None in the result): what evaluation needs, and
+    readable after a model change that alters the env state's layout."""
+    lean = _strip_empty(abstract.replace(env=None, replay=None))
+    return ckpts.restore(lean, step, partial=True)
+
+
+# --- orbax helpers ---------------------------------------------------------------------------
 
 
 def _check_savable(state: Any) -> None:

@@ -160,7 +160,7 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
     pass a toy env)."""
     import jax
 
-    from mjxwalk import checkpoint, metrics_log, parallel, trainer
+    from mjxwalk import checkpoint, chunk_metrics, metrics_log, parallel, trainer
     from mjxwalk.jax_setup import enable_compilation_cache
 
     enable_compilation_cache()
@@ -184,7 +184,7 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
         ckpts = checkpoint.Checkpoints(run.checkpoints_dir, read_only=True)
     abstract = trainer_.abstract_state(jax.random.PRNGKey(cfg.seed))
     if resume and ckpts is not None and ckpts.latest_step() is not None:
-        state = trainer.restore_state(ckpts, abstract, trainer_, cfg)
+        state = checkpoint.restore_state(ckpts, abstract, trainer_, cfg)
         say(f"resumed from checkpoint {ckpts.latest_step()} ({int(state.updates)} updates)")
     else:
         if resume:
@@ -213,7 +213,7 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
             chunks_done += 1
             record = chunk_record(trainer_, state, out, seconds)
             metrics_file.write(record)
-            for row in trainer_.episodes(out):
+            for row in chunk_metrics.episodes(out):
                 episodes_file.write({"update": record["update"], **row})
             board.scalars(record, record["update"])
             progress.update(
@@ -224,20 +224,20 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
                 }
             )
             if chunks_done % t.checkpoint_every == 0:
-                trainer.save_state(ckpts, state, cfg)
+                checkpoint.save_state(ckpts, state, cfg)
             stalled = (
                 stalled + 1
                 if record["skipped_updates_chunk"] and not record["chunk_updates"]
                 else 0
             )
             if stalled >= STALLED_CHUNKS:
-                trainer.save_state(ckpts, state, cfg)
+                checkpoint.save_state(ckpts, state, cfg)
                 raise UserError(
                     f"training diverged: every update of the last {STALLED_CHUNKS} chunks had a"
                     f" non-finite loss or gradient (checkpoint {int(state.updates)} saved);"
                     " lower agent.learning_rate or set agent.grad_clip"
                 )
-        trainer.save_state(ckpts, state, cfg)
+        checkpoint.save_state(ckpts, state, cfg)
     stopped = stop.requested or int(state.updates) < t.total_updates
     why = "stop requested" if stopped else "budget reached"
     say(
@@ -286,9 +286,9 @@ def _shaping(cfg, run, env, say):
 
 def chunk_record(trainer_, state, out, seconds: float) -> dict:
     """The metrics.jsonl line of one chunk."""
-    from mjxwalk import trainer
+    from mjxwalk import chunk_metrics, trainer
 
-    summary = trainer_.summarise(out)
+    summary = chunk_metrics.summarise(out)
     env_steps_chunk = trainer_.cfg.train.iterations_per_chunk * trainer_.num_envs
     return {
         "update": int(state.updates),

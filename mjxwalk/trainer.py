@@ -18,9 +18,7 @@ There is no host round-trip inside a chunk; it returns per-chunk sums that the h
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -31,11 +29,12 @@ from flax import struct
 from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from mjxwalk import parallel
-from mjxwalk.agent import anneal, explore, loss, replay, select
+from mjxwalk import chunk_metrics, parallel
+from mjxwalk.agent import anneal, explore, loss, replay, spaces
 from mjxwalk.agent.network import QNetwork
+from mjxwalk.checkpoint import restore_policy  # noqa: F401  (evaluate.py's name for it)
 from mjxwalk.config import Config
-from mjxwalk.env import actions, macro, observe
+from mjxwalk.env import actions, observe
 from mjxwalk.env.low_level import EnvState, LowLevelEnv
 
 
@@ -107,99 +106,6 @@ def u64_value(counter) -> int:
     return (high << 32) | low
 
 
-@dataclasses.dataclass(frozen=True)
-class ActionSpace:
-    """What the trainer needs to know of a phase's actions."""
-
-    num_values: int  # width of the network's action input
-    num_actions: int
-    #: (module, params, scaled obs, key) -> (action, values, q), unbatched
-    greedy: Callable
-    random: Callable  # key -> action
-    values: Callable  # action -> the network's action input
-    index: Callable | None  # action -> int32 in [0, num_actions), for the coverage map
-    dtype: type = jnp.uint32  # of an action in the replay memory
-
-
-def base3_index(code: jax.Array) -> jax.Array:
-    """The low-level action's index in [0, 3**15): joint i's choice (keep 0, increase 1,
-    decrease 2) is its base-3 digit i. Invalid fields count as keep."""
-    fields = actions.fields(code)
-    digits = jnp.where(fields == actions.INVALID, 0, fields).astype(jnp.int32)
-    powers = jnp.asarray(3 ** np.arange(actions.NUM_JOINTS), jnp.int32)
-    return jnp.sum(digits * powers)
-
-
-LOW_LEVEL_ACTIONS = ActionSpace(
-    num_values=actions.NUM_JOINTS,
-    num_actions=actions.NUM_ACTIONS,
-    greedy=select.greedy_from_params,
-    random=actions.random_code,
-    values=actions.decode,
-    index=base3_index,
-)
-
-
-def _best_step_action(module, params, obs, key, allowed=None):
-    del key  # the exact argmax needs no randomness
-    return select.best_discrete_from_params(module, params, obs, macro.NUM_ACTIONS, allowed)
-
-
-#: The high and mixed levels' six ids, one-hot to the network, scored exactly (Sec. 3.4.1).
-STEP_ACTIONS = ActionSpace(
-    num_values=macro.NUM_ACTIONS,
-    num_actions=macro.NUM_ACTIONS,
-    greedy=_best_step_action,
-    random=lambda key: jax.random.randint(key, (), 0, macro.NUM_ACTIONS, jnp.int32),
-    values=lambda a: jax.nn.one_hot(a, macro.NUM_ACTIONS, dtype=jnp.float32),
-    index=lambda a: jnp.asarray(a, jnp.int32),
-    dtype=jnp.int32,
-)
-
-
-@struct.dataclass
-class ChunkSums:
-    """Per-chunk sums on the device; the host divides (``Trainer.summarise``)."""
-
-    updates: jax.Array
-    skipped: jax.Array
-    loss: jax.Array
-    q: jax.Array
-    td_abs: jax.Array
-    transitions: jax.Array  # valid ones
-    invalid: jax.Array
-    invalid_action_fields: jax.Array
-    dangerous: jax.Array  # actions the safeguard judged dangerous (replaced under safe mode)
-    explored: jax.Array
-    shaped: jax.Array  # transitions whose action came from a demonstration
-    shaped_reward: jax.Array  # their summed reward (valid ones)
-    demo_match: jax.Array  # shaped steps whose greedy action equals the demonstration's
-    demo_joint_match: jax.Array  # their summed fraction of agreeing joints
-    reward: jax.Array
-    terms: dict
-    episodes: jax.Array
-    episode_return: jax.Array
-    falls: jax.Array
-    fall_actions: jax.Array
-    goals: jax.Array
-    weight_shifts: jax.Array  # finished episodes that reached the weight-shift milestone
-
-
-@struct.dataclass
-class EpisodeSample:
-    """Up to ``episodes_per_chunk`` finished episodes, uniformly sampled by random priority."""
-
-    priority: jax.Array  # (C,) -1 marks an empty slot
-    steps: jax.Array
-    fell: jax.Array
-    reached_goal: jax.Array
-    total_return: jax.Array
-    distance: jax.Array
-    truncated: jax.Array
-    dangerous: jax.Array
-    weight_shifted: jax.Array
-
-
 def make_env(cfg: Config, mj_model=None, mjx_model=None):
     """The env of the config's phase: ``LowLevelEnv`` or ``StepLevelEnv`` (high, mixed)."""
     if cfg.phase == "low_level":
@@ -227,7 +133,7 @@ class Trainer:
             parallel.check_divisible(cfg, mesh.size)
         self.env = env if env is not None else make_env(cfg)
         low = cfg.phase == "low_level"
-        self.space = LOW_LEVEL_ACTIONS if low else STEP_ACTIONS
+        self.space = spaces.for_phase(cfg.phase)
         self.num_envs = int(cfg.env.num_envs)
         self.network = QNetwork(hidden=tuple(cfg.agent.hidden), activation=cfg.agent.activation)
         self.obs_scale = jnp.asarray(self.env.observation_scale())
@@ -552,102 +458,18 @@ class Trainer:
             env_steps=add_u64(ts.env_steps, jnp.uint32(self.num_envs)),
             episodes=add_u64(ts.episodes, n_finished.astype(jnp.uint32)),
         )
-        v = valid.astype(jnp.float32)
-        fell = finished & env.info.fell
-        sums = ChunkSums(
-            updates=sums.updates + learn["updates"],
-            skipped=sums.skipped + learn["skipped"],
-            loss=sums.loss + learn["loss"],
-            q=sums.q + learn["q"],
-            td_abs=sums.td_abs + learn["td_abs"],
-            transitions=sums.transitions + jnp.sum(valid, dtype=jnp.int32),
-            invalid=sums.invalid + jnp.sum(env.invalid, dtype=jnp.int32),
-            invalid_action_fields=sums.invalid_action_fields
-            + jnp.sum(env.metrics.get("invalid_action_fields", jnp.int32(0))),
-            dangerous=sums.dangerous + jnp.sum(acted.attempted, dtype=jnp.int32),
-            explored=sums.explored + jnp.sum(acted.explored, dtype=jnp.int32),
-            shaped=sums.shaped + jnp.sum(acted.shaped, dtype=jnp.int32),
-            shaped_reward=sums.shaped_reward + jnp.sum(v * acted.shaped * env.reward),
-            demo_match=sums.demo_match + jnp.sum(acted.demo_match, dtype=jnp.int32),
-            demo_joint_match=sums.demo_joint_match + jnp.sum(acted.demo_joint_match),
-            reward=sums.reward + jnp.sum(v * env.reward),
-            terms={k: sums.terms[k] + jnp.sum(v * env.metrics[k]) for k in sums.terms},
-            episodes=sums.episodes + n_finished,
-            episode_return=sums.episode_return + jnp.sum(finished * env.info.total_return),
-            falls=sums.falls + jnp.sum(fell, dtype=jnp.int32),
-            fall_actions=sums.fall_actions + jnp.sum(jnp.where(fell, env.info.steps, 0)),
-            goals=sums.goals + jnp.sum(finished & env.info.reached_goal, dtype=jnp.int32),
-            weight_shifts=sums.weight_shifts
-            + jnp.sum(finished & env.info.weight_shifted, dtype=jnp.int32),
-        )
-        sample = self._sample_episodes(sample, env, finished, sample_key)
+        sums = chunk_metrics.add(sums, chunk_metrics.Iteration(learn, env, acted, valid))
+        sample = chunk_metrics.sample_episodes(sample, env, finished, sample_key)
         return (ts, sums, sample), None
-
-    def _sample_episodes(self, sample: EpisodeSample, env: EnvState, finished, key):
-        """Keeps the ``C`` finished episodes of highest random priority: a uniform sample of all
-        the chunk's episodes, without replacement, in fixed memory."""
-        priority = jnp.where(finished, jax.random.uniform(key, finished.shape), -1.0)
-        info = env.info
-        pool = EpisodeSample(
-            priority=jnp.concatenate([sample.priority, priority]),
-            steps=jnp.concatenate([sample.steps, info.steps]),
-            fell=jnp.concatenate([sample.fell, info.fell]),
-            reached_goal=jnp.concatenate([sample.reached_goal, info.reached_goal]),
-            total_return=jnp.concatenate([sample.total_return, info.total_return]),
-            distance=jnp.concatenate([sample.distance, info.distance]),
-            truncated=jnp.concatenate([sample.truncated, env.truncated]),
-            dangerous=jnp.concatenate([sample.dangerous, info.dangerous]),
-            weight_shifted=jnp.concatenate([sample.weight_shifted, info.weight_shifted]),
-        )
-        _, keep = jax.lax.top_k(pool.priority, sample.priority.shape[0])
-        return jax.tree.map(lambda x: x[keep], pool)
-
-    def empty_sums(self) -> ChunkSums:
-        zi, zf = jnp.int32(0), jnp.float32(0)
-        terms = {name: zf for name in self.metric_names}
-        return ChunkSums(
-            updates=zi,
-            skipped=zi,
-            loss=zf,
-            q=zf,
-            td_abs=zf,
-            transitions=zi,
-            invalid=zi,
-            invalid_action_fields=zi,
-            dangerous=zi,
-            explored=zi,
-            shaped=zi,
-            shaped_reward=zf,
-            demo_match=zi,
-            demo_joint_match=zf,
-            reward=zf,
-            terms=terms,
-            episodes=zi,
-            episode_return=zf,
-            falls=zi,
-            fall_actions=zi,
-            goals=zi,
-            weight_shifts=zi,
-        )
-
-    def empty_sample(self) -> EpisodeSample:
-        c = self.cfg.train.episodes_per_chunk
-        return EpisodeSample(
-            priority=jnp.full(c, -1.0),
-            steps=jnp.zeros(c, jnp.int32),
-            fell=jnp.zeros(c, bool),
-            reached_goal=jnp.zeros(c, bool),
-            total_return=jnp.zeros(c, jnp.float32),
-            distance=jnp.zeros(c, jnp.float32),
-            truncated=jnp.zeros(c, bool),
-            dangerous=jnp.zeros(c, jnp.int32),
-            weight_shifted=jnp.zeros(c, bool),
-        )
 
     def chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
         """``iterations_per_chunk`` iterations in one scan. Returns the state and a dict with the
         per-chunk ``sums``, the episode ``sample`` and the action ``coverage`` fraction."""
-        carry = (ts, self.empty_sums(), self.empty_sample())
+        carry = (
+            ts,
+            chunk_metrics.empty_sums(self.metric_names),
+            chunk_metrics.empty_sample(self.cfg.train.episodes_per_chunk),
+        )
         (ts, sums, sample), _ = jax.lax.scan(
             self._iteration, carry, None, length=self.cfg.train.iterations_per_chunk
         )
@@ -656,136 +478,9 @@ class Trainer:
 
     # --- host side ----------------------------------------------------------------------------
 
-    @staticmethod
-    def summarise(out: dict) -> dict:
-        """Per-chunk means from a chunk's device sums (``None`` where nothing was counted)."""
-        s = jax.tree.map(np.asarray, out["sums"])
-
-        def ratio(num, den):
-            return float(num) / float(den) if int(den) > 0 else None
-
-        metrics = {
-            "loss": ratio(s.loss, s.updates),
-            "q_mean": ratio(s.q, s.updates),
-            "td_error_abs": ratio(s.td_abs, s.updates),
-            "chunk_updates": int(s.updates),
-            "skipped_updates_chunk": int(s.skipped),
-            "reward_mean": ratio(s.reward, s.transitions),
-            "episodes_chunk": int(s.episodes),
-            "episode_return_mean": ratio(s.episode_return, s.episodes),
-            "actions_before_fall_mean": ratio(s.fall_actions, s.falls),
-            "fall_rate": ratio(s.falls, s.episodes),
-            "goal_rate": ratio(s.goals, s.episodes),
-            "explored_fraction": ratio(s.explored, s.transitions + s.invalid),
-            "shaped_fraction": ratio(s.shaped, s.transitions + s.invalid),
-            "shaped_reward_mean": ratio(s.shaped_reward, s.shaped),
-            "demo_agreement": ratio(s.demo_match, s.shaped),
-            "demo_joint_agreement": ratio(s.demo_joint_match, s.shaped),
-            "weight_shift_rate": ratio(s.weight_shifts, s.episodes),
-            "invalid_transitions": int(s.invalid),
-            "invalid_action_fields": int(s.invalid_action_fields),
-            "dangerous_attempts": int(s.dangerous),
-            "action_coverage": float(out["coverage"]),
-        }
-        for name, value in s.terms.items():
-            metrics[name] = ratio(value, s.transitions)
-        return metrics
-
-    @staticmethod
-    def episodes(out: dict) -> list[dict]:
-        """The sampled finished episodes of a chunk, one dict each (episodes.jsonl lines)."""
-        e = jax.tree.map(np.asarray, out["sample"])
-        rows = []
-        for i in np.flatnonzero(e.priority >= 0):
-            rows.append(
-                {
-                    "actions": int(e.steps[i]),
-                    "fell": bool(e.fell[i]),
-                    "reached_goal": bool(e.reached_goal[i]),
-                    "truncated": bool(e.truncated[i]),
-                    "return": float(e.total_return[i]),
-                    "final_distance": float(e.distance[i]),
-                    "dangerous_attempts": int(e.dangerous[i]),
-                    "weight_shifted": bool(e.weight_shifted[i]),
-                }
-            )
-        return rows
-
-
-def _strip_empty(tree):
-    """Orbax cannot store arrays with no elements (MJX data has several): drop them."""
-    return jax.tree.map(lambda x: None if np.prod(x.shape) == 0 else x, tree)
-
-
-def _fill_empty(stripped, template):
-    """Puts back the empty arrays ``_strip_empty`` dropped, from the abstract state (with its
-    sharding, where it has one)."""
-    leaves, treedef = jax.tree.flatten(template)
-    kept = iter(jax.tree.leaves(stripped))
-
-    def empty(leaf):
-        sharding = getattr(leaf, "sharding", None)
-        make = lambda: jnp.zeros(leaf.shape, leaf.dtype)  # noqa: E731
-        return jax.jit(make, out_shardings=sharding)() if sharding is not None else make()
-
-    out = [empty(leaf) if np.prod(leaf.shape) == 0 else next(kept) for leaf in leaves]
-    return treedef.unflatten(out)
-
-
-def _lean(state, cfg: Config):
-    """``state`` without the parts the config leaves out of checkpoints."""
-    if not cfg.train.save_replay:
-        state = state.replace(replay=None)
-    if not cfg.train.save_env_state:
-        state = state.replace(env=None)
-    return state
-
-
-def save_state(ckpts, state: TrainState, cfg: Config) -> None:
-    """Saves the state under its update count, without the replay memory when
-    ``train.save_replay`` is false (a resumed run refills it) and without the env states when
-    ``train.save_env_state`` is false (a resumed run starts fresh episodes).
-
-    The arrays are saved whole, whatever the device count, so any device count can restore them
-    (``restore_state`` re-shards them). In a multi-host run every process must call this (the
-    sharded arrays are gathered first), and only process 0 writes."""
-    lean = parallel.to_host(_strip_empty(_lean(state, cfg)))
-    if parallel.is_writer():
-        ckpts.save(int(state.updates), lean)
-
-
-def restore_state(
-    ckpts, abstract: TrainState, trainer: Trainer, cfg: Config, step=None, *, refill=True
-):
-    """The state of checkpoint ``step`` (the latest when None), shaped like ``abstract``.
-
-    With ``abstract`` from ``Trainer.abstract_state`` each array is read straight into this
-    trainer's sharding (orbax reads each device's slice), so a checkpoint written on any device
-    count resumes on any other that divides the batch sizes.
-
-    With ``refill`` false, the parts the config leaves out of checkpoints stay None (evaluation
-    needs only the parameters, and a fresh replay memory and env batch cost memory and a compile).
-    """
-    template = _lean(abstract, cfg)
-    restored = _fill_empty(ckpts.restore(_strip_empty(template), step), template)
-    if not refill or (cfg.train.save_replay and cfg.train.save_env_state):
-        return restored
-    # The left-out parts come from a fresh init; its key is derived from the restored one, so a
-    # resumed run's new episodes differ from the first run's.
-    fresh = trainer.jit_init()(jax.random.fold_in(restored.key, 1))
-    if not cfg.train.save_replay:
-        restored = restored.replace(replay=fresh.replay)
-    if not cfg.train.save_env_state:
-        restored = restored.replace(env=fresh.env)
-    return restored
-
-
-def restore_policy(ckpts, abstract: TrainState, step=None) -> TrainState:
-    """The parameters and counters of checkpoint ``step`` (the latest when None), read without
-    the replay memory and the env states (None in the result): what evaluation needs, and
-    readable after a model change that alters the env state's layout."""
-    lean = _strip_empty(abstract.replace(env=None, replay=None))
-    return ckpts.restore(lean, step, partial=True)
+    # the chunk's metrics, as the host reads them (``mjxwalk.chunk_metrics``)
+    summarise = staticmethod(chunk_metrics.summarise)
+    episodes = staticmethod(chunk_metrics.episodes)
 
 
 def make_train(cfg: Config, env: LowLevelEnv | None = None, mesh=None, shaping=None) -> Trainer:
@@ -801,12 +496,11 @@ def chunks_needed(trainer: Trainer, total_updates: int) -> int:
 
 
 __all__ = [
-    "ActionSpace",
     "TrainState",
     "Trainer",
     "Transition",
     "add_u64",
-    "base3_index",
     "make_train",
+    "restore_policy",
     "u64_value",
 ]

@@ -117,13 +117,13 @@ def test_faithful_restore_the_cli_acts_as_the_builder_with_the_trained_parameter
     """The first action of every trial, as the CLI took it, equals the greedy builder's with the
     checkpoint's parameters on the same start states and keys (the rollout's own recipe)."""
     from mjxwalk import trainer as trainer_lib
-    from mjxwalk.checkpoint import Checkpoints
+    from mjxwalk.checkpoint import Checkpoints, restore_state
 
     cfg = low_env.env.config
     trainer = trainer_lib.make_train(cfg, low_env.env)
     abstract = jax.eval_shape(trainer.init, jax.random.PRNGKey(cfg.seed))
     with Checkpoints(runs["a"] / "checkpoints", read_only=True) as ckpts:
-        params = trainer_lib.restore_state(ckpts, abstract, trainer, cfg, refill=False).params
+        params = restore_state(ckpts, abstract, trainer, cfg, refill=False).params
     reset_key, act_key = jax.random.split(jax.random.PRNGKey(0))  # --seed 0
     start = low_env.reset(jax.random.split(reset_key, EPISODES))
     key0 = jax.random.fold_in(act_key, 0)

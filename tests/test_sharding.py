@@ -29,7 +29,7 @@ import yaml
 from mjxwalk import config as config_lib
 from mjxwalk import parallel, rundir
 from mjxwalk import trainer as trainer_lib
-from mjxwalk.checkpoint import Checkpoints
+from mjxwalk.checkpoint import Checkpoints, restore_state
 from mjxwalk.metrics_log import read_jsonl
 from mjxwalk.testing_envs import PointEnv
 
@@ -138,7 +138,7 @@ def _restore(run, step=None):
     trainer = trainer_lib.make_train(cfg, PointEnv(cfg))
     abstract = jax.eval_shape(trainer.init, jax.random.PRNGKey(cfg.seed))
     with Checkpoints(run / "checkpoints", read_only=True) as ckpts:
-        return trainer_lib.restore_state(ckpts, abstract, trainer, cfg, step)
+        return restore_state(ckpts, abstract, trainer, cfg, step)
 
 
 def _assert_close(a, b, parts=("params", "acting_params", "replay", "env", "key", "coverage")):

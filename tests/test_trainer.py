@@ -16,7 +16,8 @@ import yaml
 
 from mjxwalk import config as config_lib
 from mjxwalk import trainer as trainer_lib
-from mjxwalk.checkpoint import Checkpoints
+from mjxwalk.agent.spaces import base3_index
+from mjxwalk.checkpoint import Checkpoints, restore_state, save_state
 from mjxwalk.env import actions
 from mjxwalk.metrics_log import read_jsonl
 
@@ -35,7 +36,7 @@ def abstract_state(tiny_trainer, tiny_config):
 
 def restore(run_dir, abstract, trainer, step=None):
     with Checkpoints(run_dir / "checkpoints", read_only=True) as ckpts:
-        return trainer_lib.restore_state(ckpts, abstract, trainer, trainer.cfg, step)
+        return restore_state(ckpts, abstract, trainer, trainer.cfg, step)
 
 
 def test_cli_run_writes_metrics_episodes_config_and_checkpoints(
@@ -190,7 +191,7 @@ def test_u64_counter_carries():
 
 
 def test_base3_index():
-    idx = trainer_lib.base3_index
+    idx = base3_index
     enc = actions.encode
     assert int(idx(enc(jnp.zeros(15)))) == 0
     assert int(idx(enc(jnp.zeros(15).at[0].set(1.0)))) == 1
@@ -239,9 +240,9 @@ def test_lean_checkpoint_restores_an_empty_memory_and_fresh_episodes(tmp_path, l
     abstract = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
     full = restore(runs["a"], abstract, trainer_lib.make_train(cfg, low_env.env))
     with Checkpoints(tmp_path / "ckpt") as ckpts:
-        trainer_lib.save_state(ckpts, full, lean_cfg)
+        save_state(ckpts, full, lean_cfg)
     with Checkpoints(tmp_path / "ckpt", read_only=True) as ckpts:
-        back = trainer_lib.restore_state(ckpts, abstract, trainer, lean_cfg)
+        back = restore_state(ckpts, abstract, trainer, lean_cfg)
     assert int(back.replay.size) == 0 and int(full.replay.size) > 0
     # fresh episodes in place of the saved ones
     assert np.all(np.asarray(back.env.steps) == 0) and np.any(np.asarray(full.env.steps) > 0)
