@@ -1,7 +1,7 @@
 """One trainer over several devices and hosts (``mjxwalk.parallel``), on simulated CPU devices.
 
 Every run is the train CLI's host loop in a subprocess of its own, with
-``--xla_force_host_platform_device_count`` and the toy ``PointEnv`` (``mjxwalk.testing_envs``),
+``--xla_force_host_platform_device_count`` and the toy ``PointEnv`` (``tests.testing_envs``),
 so each compiles in seconds:
 
 * ``a4``: 4 devices, 8 updates; ``a1``: the same on 1 device;
@@ -31,9 +31,9 @@ from mjxwalk import parallel, rundir
 from mjxwalk import trainer as trainer_lib
 from mjxwalk.checkpoint import Checkpoints, restore_state
 from mjxwalk.metrics_log import read_jsonl
-from mjxwalk.testing_envs import PointEnv
 
 from .conftest import REPO
+from .testing_envs import PointEnv
 
 TOY = {
     "phase": "high_level",
@@ -60,7 +60,7 @@ WORKER = """
 import sys
 from mjxwalk import train
 from mjxwalk.cli import run_main
-from mjxwalk.testing_envs import PointEnv
+from tests.testing_envs import PointEnv
 run_main(lambda: train.main(sys.argv[1:], make_env=PointEnv), "mjxwalk.train")
 """
 

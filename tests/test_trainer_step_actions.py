@@ -9,7 +9,8 @@ import numpy as np
 
 from mjxwalk import config as config_lib
 from mjxwalk import trainer as trainer_lib
-from mjxwalk.testing_envs import PointEnv
+
+from .testing_envs import PointEnv
 
 TOY = {
     "phase": "high_level",
