@@ -35,7 +35,9 @@ from mjxwalk.agent.network import QNetwork
 from mjxwalk.checkpoint import restore_policy  # noqa: F401  (evaluate.py's name for it)
 from mjxwalk.config import Config
 from mjxwalk.env import actions, observe
-from mjxwalk.env.low_level import EnvState, LowLevelEnv
+from mjxwalk.env.base import Env, TransitionCore
+from mjxwalk.env.registry import make_env
+from mjxwalk.env.step_level import gait_params
 
 
 @struct.dataclass
@@ -66,7 +68,7 @@ class TrainState:
     target_params: dict  # Q(s', .) of the TD target; equal to params when target_refresh is 0
     opt_state: optax.OptState
     replay: replay.GroupedReplay
-    env: EnvState  # batched
+    env: TransitionCore  # batched
     key: jax.Array
     updates: jax.Array  # int32: optax steps taken (2**31 of them would take years)
     iterations: jax.Array  # int32: batched env steps taken
@@ -77,7 +79,10 @@ class TrainState:
 
 
 def make_transition(
-    before: EnvState, action: jax.Array, after: EnvState, shaped: jax.Array | None = None
+    before: TransitionCore,
+    action: jax.Array,
+    after: TransitionCore,
+    shaped: jax.Array | None = None,
 ) -> Transition:
     """The transition of one step. ``next_obs`` is the observation the step reached
     (``final_obs``), never the next episode's first one, so a time-limit truncation bootstraps
@@ -104,15 +109,6 @@ def u64_value(counter) -> int:
     """The Python int of a (high, low) uint32 pair."""
     high, low = (int(v) for v in np.asarray(counter))
     return (high << 32) | low
-
-
-def make_env(cfg: Config, mj_model=None, mjx_model=None):
-    """The env of the config's phase: ``LowLevelEnv`` or ``StepLevelEnv`` (high, mixed)."""
-    if cfg.phase == "low_level":
-        return LowLevelEnv(cfg, mj_model, mjx_model)
-    from mjxwalk.env.step_level import StepLevelEnv
-
-    return StepLevelEnv(cfg, mj_model, mjx_model)
 
 
 class Trainer:
@@ -142,13 +138,14 @@ class Trainer:
         self.optimizer = self._optimizer()
         t, st = cfg.train, cfg.steps
         if st.explorer == "annealing" and not low:
+            gait = gait_params(cfg)
             self.explorer = anneal.make_annealing(
                 st.anneal_iterations,
                 st.anneal_temperature_start,
                 st.anneal_temperature_end,
                 st.anneal_decay_updates,
-                self.env.gait.step_length,
-                self.env.gait.turn_angle,
+                gait.step_length,
+                gait.turn_angle,
             )
         else:
             self.explorer = explore.make_epsilon_greedy(
@@ -483,7 +480,7 @@ class Trainer:
     episodes = staticmethod(chunk_metrics.episodes)
 
 
-def make_train(cfg: Config, env: LowLevelEnv | None = None, mesh=None, shaping=None) -> Trainer:
+def make_train(cfg: Config, env: Env | None = None, mesh=None, shaping=None) -> Trainer:
     """The trainer of a resolved config (``mjxwalk.config.resolve``), sharded over ``mesh``
     (``mjxwalk.parallel.make_mesh``) when one is given, shaping with ``shaping``
     (``mjxwalk.shaping.explorer.Shaping``) when one is given."""

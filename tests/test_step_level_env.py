@@ -103,7 +103,7 @@ def test_mixed_level_state_is_the_low_level_state_with_the_macro_history(mj_mode
     env = StepLevelEnv(cfg, mj_model, mjx_model)
     state = jax.jit(env.reset)(jax.random.PRNGKey(3))
     assert env.observation_size == observe.low_level_size(0) + 18 == 196
-    features = env.low.measure(state.data, state.goal)
+    features = env.scene.measure(state.data, state.goal)
     low = observe.low_level_observation(features, jnp.zeros((0, 15)))
     np.testing.assert_allclose(state.obs[: low.shape[0]], low, rtol=1e-6, atol=1e-6)
     assert np.all(np.asarray(state.obs[low.shape[0] :]) == 0)  # no past actions yet

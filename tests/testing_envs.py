@@ -5,7 +5,9 @@ the high and mixed levels (``phase: high_level``): each action moves it 0.2 m al
 headings, with a little noise drawn from the env's own key. Leaving a 3 m square is a fall,
 coming within 0.3 m of the goal reaches it, and ``steps.max_actions`` truncates. An action that
 repeats the previous one among the last two headings counts as dangerous, so the safeguard's
-plumbing has something to count. Finished episodes reset in place, as the real envs do.
+plumbing has something to count. Finished episodes reset in place, as the real envs do, through
+``mjxwalk.env.base``'s ``first`` and ``finish``; it has no physics, so one step is one "sub-step"
+and its trace is the point's position.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 from flax import struct
 
 from mjxwalk.config import Config
+from mjxwalk.env import base, episode
 
 NUM_ACTIONS = 6
 _HEADINGS = np.stack(
@@ -24,40 +27,19 @@ _HEADINGS = np.stack(
 
 
 @struct.dataclass
-class PointInfo:
-    steps: jax.Array
-    total_return: jax.Array
-    fell: jax.Array
-    reached_goal: jax.Array
-    distance: jax.Array
-    dangerous: jax.Array
-    weight_shifted: jax.Array  # always False: a point has no feet
-
-
-@struct.dataclass
-class PointState:
+class PointState(base.TransitionCore):
     pos: jax.Array  # (2,)
     goal: jax.Array  # (2,)
     last_action: jax.Array  # int32, -1 at the start
-    steps: jax.Array
-    episode_return: jax.Array
-    dangerous_count: jax.Array
-    obs: jax.Array
-    final_obs: jax.Array
-    reward: jax.Array
-    terminal: jax.Array
-    truncated: jax.Array
-    invalid: jax.Array
-    info: PointInfo
-    metrics: dict
-    key: jax.Array
 
 
 class PointEnv:
     """See the module docstring; ``cfg`` supplies ``steps.max_actions``."""
 
-    observation_size = 7
     reward_metrics = ("reward/progress", "reward/fall")
+    substeps = 1
+    period = 1.0
+    observation_size = base.cached_observation_size
 
     def __init__(self, cfg: Config, *unused):
         self.max_steps = int(cfg.steps.max_actions)
@@ -74,24 +56,15 @@ class PointEnv:
         key, goal_key = jax.random.split(key)
         goal = jax.random.uniform(goal_key, (2,), minval=-2.0, maxval=2.0)
         pos = jnp.zeros(2, jnp.float32)
-        obs = self._obs(pos, goal, -1)
-        zf, zi, no = jnp.float32(0), jnp.int32(0), jnp.bool_(False)
-        return PointState(
+        return base.first(
+            PointState,
+            obs=self._obs(pos, goal, -1),
+            distance=jnp.linalg.norm(goal),
+            metrics={name: jnp.float32(0) for name in self.reward_metrics},
+            key=key,
             pos=pos,
             goal=goal,
             last_action=jnp.int32(-1),
-            steps=zi,
-            episode_return=zf,
-            dangerous_count=zi,
-            obs=obs,
-            final_obs=obs,
-            reward=zf,
-            terminal=no,
-            truncated=no,
-            invalid=no,
-            info=PointInfo(zi, zf, no, no, jnp.linalg.norm(goal), zi, no),
-            metrics={name: zf for name in self.reward_metrics},
-            key=key,
         )
 
     def dangerous(self, state: PointState, action: jax.Array) -> jax.Array:
@@ -101,7 +74,7 @@ class PointEnv:
         return jax.vmap(lambda a: ~self.dangerous(state, a))(jnp.arange(NUM_ACTIONS))
 
     def step(self, state: PointState, action: jax.Array, attempted_dangerous=None) -> PointState:
-        key, noise_key, reset_key = jax.random.split(state.key, 3)
+        key, noise_key = jax.random.split(state.key)
         move = jnp.asarray(_HEADINGS)[action] * 0.2 + 0.02 * jax.random.normal(noise_key, (2,))
         pos = state.pos + move
         before = jnp.linalg.norm(state.goal - state.pos)
@@ -116,38 +89,32 @@ class PointEnv:
         attempted = (
             self.dangerous(state, action) if attempted_dangerous is None else attempted_dangerous
         )
-        dangerous_count = state.dangerous_count + attempted.astype(jnp.int32)
-        episode_return = state.episode_return + reward
-        obs = self._obs(pos, state.goal, action)
-        info = PointInfo(
-            steps, episode_return, fell, reached, distance, dangerous_count, jnp.bool_(False)
+        no = jnp.bool_(False)
+        end = episode.Outcome(
+            finite=jnp.bool_(True),
+            fell=fell,
+            reached=reached,
+            terminal=terminal,
+            truncated=truncated,
+            invalid=no,
+            done=terminal | truncated,
         )
-        stepped = state.replace(
+        # a finished episode starts over; the transition keeps what it reached and its totals
+        return base.finish(
+            state.replace(key=key),
+            end,
+            self.reset,
+            obs=self._obs(pos, state.goal, action),
+            reward=reward,
+            distance=distance,
+            attempted=attempted,
+            metrics={"reward/progress": progress, "reward/fall": fell.astype(jnp.float32)},
             pos=pos,
             last_action=jnp.asarray(action, jnp.int32),
-            steps=steps,
-            episode_return=episode_return,
-            dangerous_count=dangerous_count,
-            obs=obs,
-            final_obs=obs,
-            reward=reward,
-            terminal=terminal,
-            truncated=truncated,
-            invalid=jnp.bool_(False),
-            info=info,
-            metrics={"reward/progress": progress, "reward/fall": fell.astype(jnp.float32)},
-            key=key,
         )
-        fresh = self.reset(reset_key)
-        done = terminal | truncated
-        # a finished episode starts over; the transition keeps what it reached and its totals
-        restarted = fresh.replace(
-            final_obs=obs,
-            reward=reward,
-            terminal=terminal,
-            truncated=truncated,
-            invalid=stepped.invalid,
-            info=info,
-            metrics=stepped.metrics,
-        )
-        return jax.tree.map(lambda r, s: jnp.where(done, r, s), restarted, stepped)
+
+    def step_traced(self, state: PointState, action: jax.Array, every: int, attempted=None):
+        """``step``, and the position it reached (before any reset): (1, 2)."""
+        base.trace_every(every, self.substeps)
+        after = self.step(state, action, attempted)
+        return after, after.final_obs[None, :2]  # the observation opens with the position

@@ -23,9 +23,7 @@ the finished episode reached; otherwise the two are equal.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import operator
 
 import jax
 import jax.numpy as jnp
@@ -34,71 +32,22 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from mjxwalk import atlas as atlas_lib
-from mjxwalk import sim
 from mjxwalk.config import Config
-from mjxwalk.env import actions, episode, observe, reward
+from mjxwalk.env import actions, base, episode, observe, reward
+from mjxwalk.env.scene import Scene
 
 
 @struct.dataclass
-class EpisodeInfo:
-    """Running totals of the current episode; on a finished transition, of the one that ended."""
-
-    steps: jax.Array  # int32, actions performed
-    total_return: jax.Array  # float32, sum of scaled rewards
-    fell: jax.Array  # bool
-    reached_goal: jax.Array  # bool
-    distance: jax.Array  # float32, m to the goal at the end of the step
-    dangerous: jax.Array  # int32, dangerous actions attempted (the safeguard's count)
-    # bool: at some command step, the CoM over one foot with the other off the floor (Sec. 4.4,
-    # ``episode.weight_shifted``); measured at the low level only, False at the high and mixed
-    weight_shifted: jax.Array
-
-
-@struct.dataclass
-class EnvState:
-    """One low-level episode (no batch axis)."""
+class EnvState(base.TransitionCore):
+    """One low-level episode (no batch axis): the transition core and the low level's own."""
 
     data: mjx.Data
-    obs: jax.Array  # (obs_size,) float32
-    final_obs: jax.Array  # (obs_size,) the observation reached, before any auto-reset
-    reward: jax.Array  # () float32, scaled to [-0.25, 0.25]
-    terminal: jax.Array  # () bool: fell or reached the goal
-    truncated: jax.Array  # () bool: time limit
-    invalid: jax.Array  # () bool: non-finite physics
     goal: jax.Array  # (2,) m, world x, y
     start_distance: jax.Array  # () m, d0 of Eq. 11
     time: jax.Array  # () float32 s of episode time
-    steps: jax.Array  # () int32 actions in this episode
     history: jax.Array  # (history, 15) float32 past actions in {-1, 0, 1}, newest first
     prev_directions: jax.Array  # (15,) float32 the previous action (for Eq. 13)
-    episode_return: jax.Array  # () float32 so far
-    dangerous: jax.Array  # () int32 dangerous actions attempted in this episode
     weight_shifted: jax.Array  # () bool: the milestone of ``EpisodeInfo.weight_shifted`` so far
-    info: EpisodeInfo  # of the transition just taken
-    metrics: dict[str, jax.Array]  # reward/<term> (unscaled) and counters, of the last step
-    key: jax.Array
-
-    @property
-    def done(self) -> jax.Array:
-        return self.terminal | self.truncated | self.invalid
-
-
-@dataclasses.dataclass(frozen=True)
-class Tables:
-    """Static per-joint arrays of the command generator and the reward (numpy, DRC order unless
-    named ``walking``)."""
-
-    walking_qpos_adr: np.ndarray  # (15,)
-    walking_actuators: np.ndarray  # (15,)
-    held_actuators: np.ndarray  # (15,)
-    walking_range: np.ndarray  # (15, 2)
-    walking_effort: np.ndarray  # (15,)
-    walking: np.ndarray  # (15,) positions of the walking joints in the DRC order
-    qpos_adr: np.ndarray  # (30,)
-    joint_range: np.ndarray  # (30, 2)
-    stand_qpos: np.ndarray  # (nq,)
-    stand_ctrl: np.ndarray  # (nu,)
 
 
 class LowLevelEnv:
@@ -110,15 +59,13 @@ class LowLevelEnv:
         mj_model: mujoco.MjModel | None = None,
         mjx_model: mjx.Model | None = None,
     ):
-        if mj_model is None or mjx_model is None:
-            mj_model, mjx_model = atlas_lib.load_mjx_model(contacts=config.sim.contacts)
         self.config = config
-        self.mj_model = mj_model
-        self.mjx_model = mjx_model
-        self.atlas = atlas = atlas_lib.describe(mj_model)
-        self.sensors = observe.make_sensors(mj_model, mjx_model, atlas)
+        # the models, tables, sensors, start and measurement the high and mixed levels share
+        self.scene = scene = Scene(config, mj_model, mjx_model)
+        self.mj_model, self.mjx_model = scene.mj_model, scene.mjx_model
+        self.atlas, self.sensors, self.tables = scene.atlas, scene.sensors, scene.tables
         env = config.env
-        self.dt = float(mj_model.opt.timestep)
+        self.dt = scene.dt
         period = 1.0 / env.control_hz
         self.substeps = round(period / self.dt)
         if self.substeps < 1 or not math.isclose(self.substeps * self.dt, period, rel_tol=1e-6):
@@ -130,53 +77,15 @@ class LowLevelEnv:
             )
         self.period = self.substeps * self.dt
         self.max_steps = math.ceil(env.episode_seconds / self.period - 1e-9)
-        self.observation_size = observe.low_level_size(env.history)
         self.reward_metrics = (*(f"reward/{k}" for k in reward.TERMS), "reward/fall")
-        ctrl = np.zeros(mj_model.nu, np.float32)
-        ctrl[atlas.actuator_ids] = atlas.stand_ctrl
-        self.tables = Tables(
-            walking_qpos_adr=atlas.qpos_adr[atlas.walking],
-            walking_actuators=atlas.actuator_ids[atlas.walking],
-            held_actuators=atlas.actuator_ids[atlas.held],
-            walking_range=atlas.joint_range[atlas.walking].astype(np.float32),
-            walking_effort=atlas.effort_limit[atlas.walking].astype(np.float32),
-            walking=atlas.walking,
-            qpos_adr=atlas.qpos_adr,
-            joint_range=atlas.joint_range.astype(np.float32),
-            stand_qpos=atlas.stand_qpos.astype(np.float32),
-            stand_ctrl=ctrl,
-        )
+
+    observation_size = base.cached_observation_size
 
     # --- pieces -------------------------------------------------------------------------------
 
     def measure(self, data: mjx.Data, goal: jax.Array) -> observe.Features:
-        env = self.config.env
-        return observe.measure(
-            self.sensors,
-            data,
-            goal,
-            contact_height=env.contact_height,
-            contact_force=env.contact_force,
-            fall_pelvis_z=env.fall_pelvis_z,
-            fall_cos_tilt=math.cos(math.radians(env.fall_tilt_deg)),
-        )
-
-    def sample_goal(self, key: jax.Array, start_xy: jax.Array) -> jax.Array:
-        """A goal uniform on the ``goal_square`` centred on ``start_xy``, at least
-        ``goal_min_distance`` from it (Sec. 4.2), by rejection."""
-        env = self.config.env
-        half = env.goal_square / 2
-
-        def draw(carry):
-            key, _ = carry
-            key, sub = jax.random.split(key)
-            return key, start_xy + jax.random.uniform(sub, (2,), minval=-half, maxval=half)
-
-        def too_close(carry):
-            return jnp.linalg.norm(carry[1] - start_xy) < env.goal_min_distance
-
-        _, goal = jax.lax.while_loop(too_close, draw, draw((key, start_xy)))
-        return goal
+        """The scene's measurement (``Scene.measure``)."""
+        return self.scene.measure(data, goal)
 
     def command(self, data: mjx.Data, directions: jax.Array) -> jax.Array:
         """The Command Generator (Sec. 3.6.5): the new ``ctrl`` for an action's directions.
@@ -283,23 +192,8 @@ class LowLevelEnv:
     # --- the API ------------------------------------------------------------------------------
 
     def start(self, key: jax.Array):
-        """An episode's start, shared with the high and mixed levels: ``stand`` with every joint
-        jittered by up to ``sim.joint_noise``, the stand servo targets, and a fresh goal.
-
-        Returns ``(key, data, goal, features)``, ``key`` the one the new state keeps."""
-        t = self.tables
-        key, pose_key, goal_key = jax.random.split(key, 3)
-        data = sim.jittered_state(
-            self.mjx_model,
-            jnp.asarray(t.stand_qpos),
-            jnp.asarray(t.stand_ctrl),
-            t.qpos_adr,
-            jnp.asarray(t.joint_range),
-            pose_key,
-            self.config.sim.joint_noise,
-        )
-        goal = self.sample_goal(goal_key, data.xpos[self.atlas.pelvis_body, :2])
-        return key, data, goal, self.measure(data, goal)
+        """An episode's start (``Scene.start``), shared with the high and mixed levels."""
+        return self.scene.start(key)
 
     def reset(self, key: jax.Array) -> EnvState:
         """A new episode (``start``) with an empty action history."""
@@ -307,35 +201,12 @@ class LowLevelEnv:
         key, data, goal, features = self.start(key)
         history = jnp.zeros((h, actions.NUM_JOINTS), jnp.float32)
         obs = observe.low_level_observation(features, history)
-        zero_f, zero_i, false = jnp.float32(0), jnp.int32(0), jnp.bool_(False)
-        zero_dirs = jnp.zeros(actions.NUM_JOINTS, jnp.float32)
+        zero_f, zero_i = jnp.float32(0), jnp.int32(0)
         terms = {f"reward/{k}": zero_f for k in reward.TERMS}
-        return EnvState(
-            data=data,
+        return base.first(
+            EnvState,
             obs=obs,
-            final_obs=obs,
-            reward=zero_f,
-            terminal=false,
-            truncated=false,
-            invalid=false,
-            goal=goal,
-            start_distance=features.goal_distance,
-            time=zero_f,
-            steps=zero_i,
-            history=history,
-            prev_directions=zero_dirs,
-            episode_return=zero_f,
-            dangerous=zero_i,
-            weight_shifted=false,
-            info=EpisodeInfo(
-                steps=zero_i,
-                total_return=zero_f,
-                fell=false,
-                reached_goal=false,
-                distance=features.goal_distance,
-                dangerous=zero_i,
-                weight_shifted=false,
-            ),
+            distance=features.goal_distance,
             metrics={
                 **terms,
                 "reward/fall": zero_f,
@@ -343,6 +214,13 @@ class LowLevelEnv:
                 "dangerous_attempts": zero_i,
             },
             key=key,
+            data=data,
+            goal=goal,
+            start_distance=features.goal_distance,
+            time=zero_f,
+            history=history,
+            prev_directions=jnp.zeros(actions.NUM_JOINTS, jnp.float32),
+            weight_shifted=jnp.bool_(False),
         )
 
     def step(
@@ -380,16 +258,13 @@ class LowLevelEnv:
         Raises:
             ValueError: ``every`` does not divide ``substeps``.
         """
-        every = operator.index(every)  # a static int: it sets the trace's shape
-        if not 1 <= every <= self.substeps or self.substeps % every:
-            raise ValueError(f"every must divide the {self.substeps} sub-steps, got {every!r}")
+        every = base.trace_every(every, self.substeps)
         return self._step(state, action, every, attempted_dangerous)
 
     def _step(self, state: EnvState, action: jax.Array, every: int | None, attempted=None):
         """``step`` and ``step_traced`` in one body, so the two cannot drift apart."""
         env, cfg = self.config.env, self.config.reward
         attempted_dangerous = self.dangerous(state, action) if attempted is None else attempted
-        dangerous = state.dangerous + jnp.asarray(attempted_dangerous, jnp.int32)
         directions = actions.decode(action)
         data = state.data.replace(ctrl=self.command(state.data, directions))
         data, trace = self._physics(data, every)
@@ -400,48 +275,31 @@ class LowLevelEnv:
         history = jnp.concatenate([directions[None], state.history[:-1]], axis=0)
         obs = observe.low_level_observation(features, history)
         end = episode.outcome(data, obs, features, env.goal_radius, steps, self.max_steps)
-        finite, fell, reached = end.finite, end.fell, end.reached
+        finite, fell = end.finite, end.fell
         terms = self._rewards(
             features, directions, state.prev_directions, time_s, state.start_distance
         )
         rew = jnp.where(finite, reward.scaled_total(terms, fell, cfg), 0.0)
-        episode_return = state.episode_return + rew
         shifted = state.weight_shifted | (episode.weight_shifted(features) & finite)
-
-        key, reset_key = jax.random.split(state.key)
-        stepped = EnvState(
-            data=data,
-            obs=jnp.where(finite, obs, 0.0),
-            final_obs=jnp.where(finite, obs, 0.0),
+        stepped = base.finish(
+            state,
+            end,
+            self.reset,
+            obs=obs,
             reward=rew,
-            terminal=end.terminal,
-            truncated=end.truncated,
-            invalid=end.invalid,
-            goal=state.goal,
-            start_distance=state.start_distance,
-            time=time_s,
-            steps=steps,
-            history=history,
-            prev_directions=directions,
-            episode_return=episode_return,
-            dangerous=dangerous,
-            weight_shifted=shifted,
-            info=EpisodeInfo(
-                steps=steps,
-                total_return=episode_return,
-                fell=fell,
-                reached_goal=reached,
-                distance=jnp.where(finite, features.goal_distance, 0.0),
-                dangerous=dangerous,
-                weight_shifted=shifted,
-            ),
+            distance=features.goal_distance,
+            attempted=attempted_dangerous,
+            milestone=shifted,
             metrics={
                 **{f"reward/{k}": jnp.where(finite, v, 0.0) for k, v in terms.items()},
                 "reward/fall": fell.astype(jnp.float32),
                 "invalid_action_fields": actions.invalid_fields(action),
                 "dangerous_attempts": jnp.asarray(attempted_dangerous, jnp.int32),
             },
-            key=key,
+            data=data,
+            time=time_s,
+            history=history,
+            prev_directions=directions,
+            weight_shifted=shifted,
         )
-        # Auto-reset: a finished env starts its next episode now, so a vmapped batch never waits.
-        return episode.auto_reset(stepped, self.reset(reset_key), end.done), trace
+        return stepped, trace

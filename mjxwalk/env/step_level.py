@@ -24,7 +24,6 @@ terminal, ``steps.max_actions`` truncates, non-finite physics is invalid) and re
 from __future__ import annotations
 
 import math
-import operator
 
 import jax
 import jax.numpy as jnp
@@ -34,8 +33,8 @@ from flax import struct
 from mujoco import mjx
 
 from mjxwalk.config import Config
-from mjxwalk.env import episode, macro, observe, step_reward, stepgen
-from mjxwalk.env.low_level import EpisodeInfo, LowLevelEnv
+from mjxwalk.env import base, episode, macro, observe, step_reward, stepgen
+from mjxwalk.env.scene import Scene
 
 #: The metrics every step reports (besides the counters), for the trainer's sums.
 REWARD_METRICS = ("reward/tiered", "reward/angle_tier", "reward/fall")
@@ -86,31 +85,15 @@ def gait_params(cfg: Config) -> stepgen.GaitParams:
 
 
 @struct.dataclass
-class StepEnvState:
-    """One high- or mixed-level episode (no batch axis)."""
+class StepEnvState(base.TransitionCore):
+    """One high- or mixed-level episode (no batch axis): the transition core and its own."""
 
     data: mjx.Data
-    obs: jax.Array  # (obs_size,) float32
-    final_obs: jax.Array  # the observation reached, before any auto-reset
-    reward: jax.Array  # () float32 in [-scale, scale]
-    terminal: jax.Array  # () bool: fell or reached the goal
-    truncated: jax.Array  # () bool: steps.max_actions
-    invalid: jax.Array  # () bool: non-finite physics
     goal: jax.Array  # (2,) world x, y
     start_distance: jax.Array  # () m, d0 of Eq. 8
     goal_distance: jax.Array  # () m, now
     goal_angle: jax.Array  # () rad, now
-    steps: jax.Array  # () int32 actions in this episode
     history: jax.Array  # (3,) int32 last action ids, newest first; macro.NO_ACTION before any
-    episode_return: jax.Array  # () float32
-    dangerous: jax.Array  # () int32 dangerous actions attempted in this episode
-    info: EpisodeInfo  # of the transition just taken
-    metrics: dict[str, jax.Array]
-    key: jax.Array
-
-    @property
-    def done(self) -> jax.Array:
-        return self.terminal | self.truncated | self.invalid
 
 
 class StepLevelEnv:
@@ -124,13 +107,12 @@ class StepLevelEnv:
     ):
         if config.phase not in ("high_level", "mixed_level"):
             raise ValueError(f"StepLevelEnv is for the high and mixed levels, not {config.phase}")
-        # The low-level env holds the model, the sensors, the stand pose and the goal sampler;
-        # this env shares them and replaces the command generator by the step generator.
-        self.low = LowLevelEnv(config, mj_model, mjx_model)
         self.config = config
-        self.mj_model, self.mjx_model = self.low.mj_model, self.low.mjx_model
-        self.atlas = self.low.atlas
-        self.dt = self.low.dt
+        # the models, sensors, start and goals of the low level; the step generator moves the
+        # robot in place of its command generator
+        self.scene = scene = Scene(config, mj_model, mjx_model)
+        self.mj_model, self.mjx_model, self.atlas = scene.mj_model, scene.mjx_model, scene.atlas
+        self.dt = scene.dt
         self.gait = gait_params(config)
         self.gains = stepgen.BalanceGains()
         self.substeps = stepgen.action_steps(self.gait, self.dt)
@@ -140,8 +122,9 @@ class StepLevelEnv:
         self.bodies = generator_bodies(a)
         self.layout = high_level_layout() if config.phase == "high_level" else mixed_level_layout()
         self.slices = observe.slices_of(self.layout)
-        self.observation_size = sum(size for _, size in self.layout)
         self.reward_metrics = REWARD_METRICS
+
+    observation_size = base.cached_observation_size
 
     # --- the state vector -----------------------------------------------------------------
 
@@ -150,7 +133,7 @@ class StepLevelEnv:
         if self.config.phase == "mixed_level":
             low = observe.low_level_scale(self.atlas.effort_limit, 0)
             return np.concatenate([low, np.ones(macro.HISTORY * macro.NUM_ACTIONS, np.float32)])
-        scale = np.ones(self.observation_size, np.float32)
+        scale = np.ones(sum(size for _, size in self.layout), np.float32)
         scale[self.slices["goal_distance"]] = 0.1  # goals lie within about 14 m
         scale[self.slices["goal_angle"]] = 1.0 / np.pi
         return scale
@@ -187,37 +170,21 @@ class StepLevelEnv:
 
     def reset(self, key: jax.Array) -> StepEnvState:
         """A new episode: the jittered ``stand`` pose and a fresh goal, as at the low level."""
-        key, data, goal, features = self.low.start(key)
+        key, data, goal, features = self.scene.start(key)
         history = jnp.full(macro.HISTORY, macro.NO_ACTION, jnp.int32)
-        obs = self._observe(data, features, history)
-        zero_f, zero_i, false = jnp.float32(0), jnp.int32(0), jnp.bool_(False)
-        return StepEnvState(
+        return base.first(
+            StepEnvState,
+            obs=self._observe(data, features, history),
+            distance=features.goal_distance,
+            metrics={name: jnp.float32(0) for name in REWARD_METRICS}
+            | {"dangerous_attempts": jnp.int32(0)},
+            key=key,
             data=data,
-            obs=obs,
-            final_obs=obs,
-            reward=zero_f,
-            terminal=false,
-            truncated=false,
-            invalid=false,
             goal=goal,
             start_distance=features.goal_distance,
             goal_distance=features.goal_distance,
             goal_angle=features.goal_angle,
-            steps=zero_i,
             history=history,
-            episode_return=zero_f,
-            dangerous=zero_i,
-            info=EpisodeInfo(
-                steps=zero_i,
-                total_return=zero_f,
-                fell=false,
-                reached_goal=false,
-                distance=features.goal_distance,
-                dangerous=zero_i,
-                weight_shifted=false,
-            ),
-            metrics={name: zero_f for name in REWARD_METRICS} | {"dangerous_attempts": zero_i},
-            key=key,
         )
 
     def step(
@@ -243,9 +210,7 @@ class StepLevelEnv:
     ) -> tuple[StepEnvState, jax.Array]:
         """``step``, and ``qpos`` after every ``every``-th physics step of the action (a divisor
         of ``substeps``), for video playback: (substeps // every, nq), of the episode stepped."""
-        every = operator.index(every)
-        if not 1 <= every <= self.substeps or self.substeps % every:
-            raise ValueError(f"every must divide the {self.substeps} sub-steps, got {every!r}")
+        every = base.trace_every(every, self.substeps)
         return self._step(state, action, attempted_dangerous, every)
 
     def _step(self, state, action, attempted_dangerous, every):
@@ -258,7 +223,7 @@ class StepLevelEnv:
         )
         poses = None if every is None else trace.qpos[every - 1 :: every]
         data = mjx.forward(self.mjx_model, data)
-        features = self.low.measure(data, state.goal)
+        features = self.scene.measure(data, state.goal)
         history = macro.push_history(state.history, action)
         obs = self._observe(data, features, history)
         steps = state.steps + 1
@@ -276,41 +241,24 @@ class StepLevelEnv:
             max_advance=max(0.5 * self.gait.step_length, 1e-3),
         )
         rew = jnp.where(finite, self.config.reward.scale * unscaled, 0.0)
-        episode_return = state.episode_return + rew
-        dangerous = state.dangerous + jnp.asarray(attempted_dangerous, jnp.int32)
-        key, reset_key = jax.random.split(state.key)
         clean = lambda x: jnp.where(finite, x, 0.0)  # noqa: E731
-        stepped = StepEnvState(
-            data=data,
-            obs=clean(obs),
-            final_obs=clean(obs),
+        stepped = base.finish(
+            state,
+            end,
+            self.reset,
             reward=rew,
-            terminal=end.terminal,
-            truncated=end.truncated,
-            invalid=end.invalid,
-            goal=state.goal,
-            start_distance=state.start_distance,
-            goal_distance=clean(features.goal_distance),
-            goal_angle=clean(features.goal_angle),
-            steps=steps,
-            history=history,
-            episode_return=episode_return,
-            dangerous=dangerous,
-            info=EpisodeInfo(
-                steps=steps,
-                total_return=episode_return,
-                fell=fell,
-                reached_goal=reached,
-                distance=clean(features.goal_distance),
-                dangerous=dangerous,
-                weight_shifted=jnp.bool_(False),  # a low-level milestone
-            ),
+            attempted=attempted_dangerous,
+            obs=obs,
+            distance=features.goal_distance,
             metrics={
                 "reward/tiered": clean(unscaled),
                 "reward/angle_tier": (turning & finite).astype(jnp.float32),
                 "reward/fall": fell.astype(jnp.float32),
                 "dangerous_attempts": jnp.asarray(attempted_dangerous, jnp.int32),
             },
-            key=key,
+            data=data,
+            goal_distance=clean(features.goal_distance),
+            goal_angle=clean(features.goal_angle),
+            history=history,
         )
-        return episode.auto_reset(stepped, self.reset(reset_key), end.done), poses
+        return stepped, poses
