@@ -29,10 +29,10 @@ spans every device of every process, and only process 0 writes metrics and check
 
 from __future__ import annotations
 
-import math
 import os
 
-from mjxwalk.config import Config, ConfigError
+# replay_groups and check_divisible are the config's plan (mjxwalk.config.plan); named here too
+from mjxwalk.config import Config, ConfigError, check_divisible, replay_groups  # noqa: F401
 
 AXIS = "data"
 #: Environment variables read when the flags are not given (JAX also reads
@@ -108,40 +108,6 @@ def device_count(cfg: Config) -> int:
             f" process) in a multi-host run, got {wanted}"
         )
     return wanted
-
-
-def replay_groups(cfg: Config) -> int:
-    """The replay memory's env groups (``train.replay_groups``; 1 in ``paper`` mode)."""
-    t = cfg.train
-    if t.mode != "replay":
-        return 1
-    if t.replay_groups == "auto":
-        return math.gcd(int(cfg.env.num_envs), t.minibatch, t.replay_capacity)
-    if int(cfg.env.num_envs) % t.replay_groups:
-        raise ConfigError(
-            f"config.train.replay_groups ({t.replay_groups}) must divide env.num_envs"
-            f" ({cfg.env.num_envs})"
-        )
-    return t.replay_groups
-
-
-def check_divisible(cfg: Config, devices: int) -> None:
-    """One-line errors for a batch that does not split evenly over ``devices``."""
-    t = cfg.train
-    sizes = [("env.num_envs", int(cfg.env.num_envs))]
-    if t.mode == "replay":
-        sizes += [("train.minibatch", t.minibatch), ("train.replay_capacity", t.replay_capacity)]
-    for name, size in sizes:
-        if size % devices:
-            raise ConfigError(
-                f"config.{name} ({size}) must divide by the device count ({devices});"
-                " change it or set train.devices"
-            )
-    groups = replay_groups(cfg)
-    if t.mode == "replay" and groups % devices:
-        raise ConfigError(
-            f"config.train.replay_groups ({groups}) must divide by the device count ({devices})"
-        )
 
 
 def make_mesh(cfg: Config):

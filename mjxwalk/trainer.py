@@ -5,15 +5,17 @@
 
 1. selects an action for every env with the acting parameters (the greedy per-joint builder of
    Sec. 3.6.3 at the low level) and lets the explorer replace some (Sec. 3.6.4);
-2. steps every env (``vmap`` of the env's pure ``step``);
+2. steps every env (``vmap`` of the env's pure ``step``; the trainer knows an env only by the
+   ``mjxwalk.env.base.Env`` protocol, and a phase's actions by its ``agent.spaces.ActionSpace``);
 3. adds the valid transitions to the replay memory (``invalid`` ones, from non-finite physics,
    never enter it);
 4. runs ``train.updates_per_iteration`` TD updates on minibatches sampled from it (or, with
    ``train.mode: paper``, one update per new transition in arrival order, with no replay);
 5. refreshes the acting parameters every ``agent.acting_refresh`` updates (Sec. 3.6.7).
 
-There is no host round-trip inside a chunk; it returns per-chunk sums that the host loop
-(``mjxwalk.train``) turns into means, plus a uniform sample of the episodes that finished.
+There is no host round-trip inside a chunk; it returns per-chunk sums and a uniform sample of the
+episodes that finished (``mjxwalk.chunk_metrics``), which the host loop (``mjxwalk.train``)
+turns into means. Saving and restoring a ``TrainState`` is ``mjxwalk.checkpoint``'s.
 """
 
 from __future__ import annotations
@@ -33,11 +35,10 @@ from mjxwalk import chunk_metrics, parallel
 from mjxwalk.agent import anneal, explore, loss, replay, spaces
 from mjxwalk.agent.network import QNetwork
 from mjxwalk.checkpoint import restore_policy  # noqa: F401  (evaluate.py's name for it)
-from mjxwalk.config import Config
+from mjxwalk.config import Config, derive, gait_params
 from mjxwalk.env import actions, observe
 from mjxwalk.env.base import Env, TransitionCore
 from mjxwalk.env.registry import make_env
-from mjxwalk.env.step_level import gait_params
 
 
 @struct.dataclass
@@ -124,13 +125,13 @@ class Trainer:
             raise ValueError("resolve the config (mjxwalk.config.resolve) before make_train")
         self.cfg = cfg
         self.mesh = mesh
-        self.groups = parallel.replay_groups(cfg)
-        if mesh is not None:
-            parallel.check_divisible(cfg, mesh.size)
+        # the batch must split over the mesh's devices; one device without a mesh
+        self.plan = derive(cfg, jax.default_backend(), 1 if mesh is None else mesh.size)
+        self.groups = self.plan.replay_groups
         self.env = env if env is not None else make_env(cfg)
         low = cfg.phase == "low_level"
         self.space = spaces.for_phase(cfg.phase)
-        self.num_envs = int(cfg.env.num_envs)
+        self.num_envs = self.plan.num_envs
         self.network = QNetwork(hidden=tuple(cfg.agent.hidden), activation=cfg.agent.activation)
         self.obs_scale = jnp.asarray(self.env.observation_scale())
         self.metric_names = tuple(self.env.reward_metrics)

@@ -5,7 +5,9 @@ trainer ``vmap``s them. One ``step`` lasts one command period (0.5 s at the defa
 turns the action into servo targets (the Command Generator, Sec. 3.6.5), holds them over the
 physics sub-steps inside one ``lax.scan`` (the Loop Control), then measures the state, the reward
 and the end of the episode (End Control), and resets a finished episode in place.
-``step_traced`` does the same and also returns the poses in between, for video playback.
+``step_traced`` does the same and also returns the poses in between, for video playback. The env
+implements ``mjxwalk.env.base.Env``; its start, goals and measurement are the shared
+``mjxwalk.env.scene.Scene``'s.
 
 Episode ends:
 
@@ -23,8 +25,6 @@ the finished episode reached; otherwise the two are equal.
 
 from __future__ import annotations
 
-import math
-
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -32,6 +32,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
+from mjxwalk import config as config_lib
 from mjxwalk.config import Config
 from mjxwalk.env import actions, base, episode, observe, reward
 from mjxwalk.env.scene import Scene
@@ -64,19 +65,9 @@ class LowLevelEnv:
         self.scene = scene = Scene(config, mj_model, mjx_model)
         self.mj_model, self.mjx_model = scene.mj_model, scene.mjx_model
         self.atlas, self.sensors, self.tables = scene.atlas, scene.sensors, scene.tables
-        env = config.env
-        self.dt = scene.dt
-        period = 1.0 / env.control_hz
-        self.substeps = round(period / self.dt)
-        if self.substeps < 1 or not math.isclose(self.substeps * self.dt, period, rel_tol=1e-6):
-            from mjxwalk.config import ConfigError
-
-            raise ConfigError(
-                f"config.env.control_hz: the command period {period} s must be a whole number of"
-                f" physics steps of {self.dt} s"
-            )
-        self.period = self.substeps * self.dt
-        self.max_steps = math.ceil(env.episode_seconds / self.period - 1e-9)
+        self.plan = plan = config_lib.env_plan(config, scene.dt)
+        self.dt, self.substeps, self.period = plan.dt, plan.substeps, plan.period
+        self.max_steps = plan.max_steps
         self.reward_metrics = (*(f"reward/{k}" for k in reward.TERMS), "reward/fall")
 
     observation_size = base.cached_observation_size
@@ -263,7 +254,7 @@ class LowLevelEnv:
 
     def _step(self, state: EnvState, action: jax.Array, every: int | None, attempted=None):
         """``step`` and ``step_traced`` in one body, so the two cannot drift apart."""
-        env, cfg = self.config.env, self.config.reward
+        env, cfg, plan = self.config.env, self.config.reward, self.plan
         attempted_dangerous = self.dangerous(state, action) if attempted is None else attempted
         directions = actions.decode(action)
         data = state.data.replace(ctrl=self.command(state.data, directions))
@@ -279,7 +270,8 @@ class LowLevelEnv:
         terms = self._rewards(
             features, directions, state.prev_directions, time_s, state.start_distance
         )
-        rew = jnp.where(finite, reward.scaled_total(terms, fell, cfg), 0.0)
+        unscaled = reward.total(terms, fell, cfg)
+        rew = jnp.where(finite, reward.scaled(unscaled, plan.reward_scale, plan.reward_span), 0.0)
         shifted = state.weight_shifted | (episode.weight_shifted(features) & finite)
         stepped = base.finish(
             state,

@@ -3,7 +3,8 @@
 Each term is clipped to its own range, so that the best possible total is
 ``RewardConfig.max_total`` (150 with the paper's weights) and a fall, which replaces the total,
 gets its negative. ``scaled_total`` maps the total onto [-scale, +scale] (+-0.25 in the paper), so
-that the extremes land exactly on the bounds.
+that the extremes land exactly on the bounds. ``scaled`` is the one place any phase's reward is
+scaled for the learner.
 
 Two deviations from the printed equations, both because the printed forms cannot be meant:
 
@@ -142,7 +143,14 @@ def total(terms: dict[str, jax.Array], fallen: jax.Array, cfg: RewardConfig) -> 
     return jnp.where(fallen, -cfg.max_total, summed)
 
 
-def scaled_total(terms: dict[str, jax.Array], fallen: jax.Array, cfg: RewardConfig) -> jax.Array:
-    """The reward the learner sees: ``total * scale / max_total``, in [-scale, +scale]."""
+def scaled(unscaled: jax.Array, scale: float, span: float) -> jax.Array:
+    """The reward the learner sees: ``unscaled`` in [-span, span] mapped onto [-scale, scale]
+    (``config.EnvPlan``'s ``reward_scale`` and ``reward_span``)."""
     # Multiplying before dividing keeps the extremes exact: 150 * 0.25 / 150 is 0.25 in float32.
-    return total(terms, fallen, cfg) * cfg.scale / cfg.max_total
+    return unscaled * scale / span
+
+
+def scaled_total(terms: dict[str, jax.Array], fallen: jax.Array, cfg: RewardConfig) -> jax.Array:
+    """The low level's reward as the learner sees it: ``total * scale / max_total``, in
+    [-scale, +scale]."""
+    return scaled(total(terms, fallen, cfg), cfg.scale, cfg.max_total)

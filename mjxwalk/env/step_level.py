@@ -32,8 +32,9 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from mjxwalk.config import Config
-from mjxwalk.env import base, episode, macro, observe, step_reward, stepgen
+from mjxwalk import config as config_lib
+from mjxwalk.config import Config, gait_params
+from mjxwalk.env import base, episode, macro, observe, reward, step_reward, stepgen
 from mjxwalk.env.scene import Scene
 
 #: The metrics every step reports (besides the counters), for the trainer's sums.
@@ -67,23 +68,6 @@ def generator_bodies(atlas) -> tuple[int, int, int, int]:
     )
 
 
-def gait_params(cfg: Config) -> stepgen.GaitParams:
-    """The step generator's gait from the config's ``gait`` section."""
-    g = cfg.gait
-    return stepgen.GaitParams(
-        step_length=g.step_length,
-        step_height=g.step_height,
-        stance_width=g.stance_width,
-        turn_angle=math.radians(g.turn_deg),
-        turn_creep=math.radians(g.turn_creep_deg),
-        shift=g.shift,
-        lift=g.lift,
-        swing=g.swing,
-        place=g.place,
-        shift_back=g.shift_back,
-    )
-
-
 @struct.dataclass
 class StepEnvState(base.TransitionCore):
     """One high- or mixed-level episode (no batch axis): the transition core and its own."""
@@ -112,12 +96,12 @@ class StepLevelEnv:
         # robot in place of its command generator
         self.scene = scene = Scene(config, mj_model, mjx_model)
         self.mj_model, self.mjx_model, self.atlas = scene.mj_model, scene.mjx_model, scene.atlas
-        self.dt = scene.dt
         self.gait = gait_params(config)
         self.gains = stepgen.BalanceGains()
-        self.substeps = stepgen.action_steps(self.gait, self.dt)
-        self.period = self.substeps * self.dt  # simulated seconds per action
-        self.max_steps = config.steps.max_actions
+        # one env step is one whole action: stepgen.action_steps physics steps of the gait
+        self.plan = plan = config_lib.env_plan(config, scene.dt)
+        self.dt, self.substeps, self.period = plan.dt, plan.substeps, plan.period
+        self.max_steps = plan.max_steps
         a = self.atlas
         self.bodies = generator_bodies(a)
         self.layout = high_level_layout() if config.phase == "high_level" else mixed_level_layout()
@@ -240,7 +224,8 @@ class StepLevelEnv:
             max_turn=max(self.gait.turn_angle, 1e-3),
             max_advance=max(0.5 * self.gait.step_length, 1e-3),
         )
-        rew = jnp.where(finite, self.config.reward.scale * unscaled, 0.0)
+        scaled = reward.scaled(unscaled, self.plan.reward_scale, self.plan.reward_span)
+        rew = jnp.where(finite, scaled, 0.0)
         clean = lambda x: jnp.where(finite, x, 0.0)  # noqa: E731
         stepped = base.finish(
             state,

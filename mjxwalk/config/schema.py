@@ -1,21 +1,18 @@
-"""Typed run configuration: YAML loading, ``--set`` overrides and validation, all up front.
+"""The config's sections: every key a YAML file may hold, with its default and its checks.
 
-Every key a YAML file may hold is a field below; an unknown key, a value of the wrong type or a
-value out of range raises ``ConfigError`` with a one-line message naming the key, which the CLIs
-print without a traceback.
+Each section is a frozen dataclass whose ``validate`` raises ``ConfigError`` with a one-line
+message naming the key; ``Config.validate`` runs them all, and ``mjxwalk.config.load`` runs it
+before anything else happens.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import types
-import typing
-from pathlib import Path
-from typing import Any
+import functools
+import math
+from xml.etree import ElementTree
 
-import yaml
-
-from mjxwalk.atlas import CONTACT_SETS
+from mjxwalk.atlas import CONTACT_SETS, SCENE_XML
 from mjxwalk.errors import ConfigError
 
 PHASES = ("high_level", "mixed_level", "low_level")
@@ -51,6 +48,26 @@ def _check_range(where: str, name: str, value: float, lo: float, hi: float, unit
 def _check_positive(where: str, name: str, value: float) -> None:
     if not value > 0:
         raise ConfigError(f"{where}.{name} must be > 0, got {value}")
+
+
+@functools.cache
+def scene_timestep() -> float:
+    """The physics step (s) of the Atlas scene: ``scene.xml``'s ``<option timestep>``, which
+    every model ``mjxwalk.atlas`` compiles has (the tests check it against the model)."""
+    option = ElementTree.parse(SCENE_XML).getroot().find("option")
+    return float(option.get("timestep"))
+
+
+def whole_steps(where: str, period: float, dt: float) -> int:
+    """The physics steps of ``dt`` in a command ``period``; a ``ConfigError`` (naming
+    ``where.control_hz``) unless the period is a whole number of them."""
+    substeps = round(period / dt)
+    if substeps < 1 or not math.isclose(substeps * dt, period, rel_tol=1e-6):
+        raise ConfigError(
+            f"{where}.control_hz: the command period {period} s must be a whole number of"
+            f" physics steps of {dt} s"
+        )
+    return substeps
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +111,7 @@ class EnvConfig:
             )
         if not 0 <= self.history <= 100:
             raise ConfigError(f"{where}.history must be in [0, 100], got {self.history}")
+        whole_steps(where, 1.0 / self.control_hz, scene_timestep())
         if self.episode_seconds < 1.0 / self.control_hz:
             raise ConfigError(
                 f"{where}.episode_seconds must be at least one command period"
@@ -398,123 +416,3 @@ class Config:
             raise ConfigError(
                 f"{where}.shaping.enabled is for the low level only (phase is {self.phase})"
             )
-
-
-def _coerce(value: Any, annotation: Any, where: str) -> Any:
-    """Checks ``value`` against a field's type; ints are accepted where floats are expected."""
-    if dataclasses.is_dataclass(annotation):
-        if not isinstance(value, dict):
-            raise ConfigError(f"{where} must be a mapping, got {type(value).__name__}")
-        return _build(annotation, value, where)
-    if annotation is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if annotation in (int, float, str, bool):
-        if isinstance(value, bool) != (annotation is bool) or not isinstance(value, annotation):
-            raise ConfigError(f"{where} must be {annotation.__name__}, got {value!r}")
-        return value
-    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
-    if origin in (types.UnionType, typing.Union):
-        for option in args:
-            try:
-                return _coerce(value, option, where)
-            except ConfigError:
-                continue
-        names = " or ".join(a.__name__ for a in args)
-        raise ConfigError(f"{where} must be {names}, got {value!r}")
-    if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{where} must be a list, got {value!r}")
-        return tuple(_coerce(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
-    raise TypeError(f"unsupported config annotation {annotation!r} at {where}")
-
-
-def _build(cls: type, raw: dict, where: str):
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(raw) - names)
-    if unknown:
-        raise ConfigError(f"unknown key {where}.{unknown[0]} (known: {', '.join(sorted(names))})")
-    kwargs = {k: _coerce(v, hints[k], f"{where}.{k}") for k, v in raw.items()}
-    return cls(**kwargs)
-
-
-def _apply_override(raw: dict, assignment: str) -> None:
-    """Applies one ``--set a.b=value`` to the raw mapping (the value is parsed as YAML)."""
-    if "=" not in assignment:
-        raise ConfigError(f"--set expects key=value, got {assignment!r}")
-    dotted, text = assignment.split("=", 1)
-    keys = dotted.strip().split(".")
-    if not all(keys):
-        raise ConfigError(f"--set has an empty key in {assignment!r}")
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(
-            f"--set {dotted}: cannot parse {text!r} ({err.__class__.__name__})"
-        ) from None
-    node = raw
-    for k in keys[:-1]:
-        child = node.setdefault(k, {})
-        if not isinstance(child, dict):
-            raise ConfigError(f"--set {dotted}: {k} is not a section")
-        node = child
-    node[keys[-1]] = value
-
-
-def from_dict(raw: dict, overrides: typing.Sequence[str] = ()) -> Config:
-    """Builds and validates a ``Config`` from a mapping plus ``key=value`` overrides."""
-    raw = _deep_copy(raw)
-    for assignment in overrides:
-        _apply_override(raw, assignment)
-    config = _build(Config, raw, "config")
-    config.validate()
-    return config
-
-
-def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
-    """Reads a YAML config file; raises ``ConfigError`` for any problem with it."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"config file not found: {path}")
-    try:
-        raw = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        at = f" at line {mark.line + 1}" if mark else ""
-        raise ConfigError(f"{path} is not valid YAML{at}") from None
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{path} must hold a mapping at the top level")
-    return from_dict(raw, overrides)
-
-
-#: What ``num_envs: auto`` becomes on each JAX backend.
-AUTO_NUM_ENVS = {"cpu": 16, "gpu": 4096, "cuda": 4096, "rocm": 4096, "tpu": 4096}
-
-
-def resolve(config: Config, backend: str) -> Config:
-    """The config with every ``auto`` value fixed for ``backend`` (``jax.default_backend()``)."""
-    if config.env.num_envs != "auto":
-        return config
-    env = dataclasses.replace(config.env, num_envs=AUTO_NUM_ENVS.get(backend, 16))
-    return dataclasses.replace(config, env=env)
-
-
-def to_dict(config: Config) -> dict:
-    """The config as plain data (tuples as lists), for saving next to a run."""
-
-    def plain(value):
-        if isinstance(value, dict):
-            return {k: plain(v) for k, v in value.items()}
-        if isinstance(value, tuple | list):
-            return [plain(v) for v in value]
-        return value
-
-    return plain(dataclasses.asdict(config))
-
-
-def _deep_copy(raw: Any) -> Any:
-    if isinstance(raw, dict):
-        return {k: _deep_copy(v) for k, v in raw.items()}
-    if isinstance(raw, list):
-        return [_deep_copy(v) for v in raw]
-    return raw
