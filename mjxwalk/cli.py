@@ -1,15 +1,21 @@
-"""Shared command-line plumbing: one-line errors and exit codes instead of tracebacks."""
+"""Shared command-line plumbing: the flags the commands share, one-line errors and exit codes."""
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 
 from mjxwalk.errors import ConfigError, UserError
 
-__all__ = ["EXIT_USAGE", "UserError", "add_override_flag", "run_main"]
+__all__ = ["EXIT_USAGE", "UserError", "add_distributed_flags", "add_override_flag", "run_main"]
 
 EXIT_USAGE = 2
+#: Environment variables read when the flags are not given (JAX also reads
+#: JAX_COORDINATOR_ADDRESS itself).
+ENV_COORDINATOR = "MJXWALK_COORDINATOR"
+ENV_NUM_PROCESSES = "MJXWALK_NUM_PROCESSES"
+ENV_PROCESS_ID = "MJXWALK_PROCESS_ID"
 
 
 def add_override_flag(parser, help_text: str = "override one config value (repeatable)") -> None:
@@ -22,6 +28,35 @@ def add_override_flag(parser, help_text: str = "override one config value (repea
         metavar="KEY=VALUE",
         help=help_text,
     )
+
+
+def add_distributed_flags(parser) -> None:
+    """The ``--coordinator``, ``--num-processes`` and ``--process-id`` flags of a multi-host run
+    (``mjxwalk.parallel.initialize_distributed`` joins it)."""
+    group = parser.add_argument_group("several hosts (jax.distributed.initialize)")
+    group.add_argument(
+        "--coordinator",
+        default=os.environ.get(ENV_COORDINATOR),
+        metavar="HOST:PORT",
+        help=f"address of process 0's coordinator (or ${ENV_COORDINATOR})",
+    )
+    group.add_argument(
+        "--num-processes",
+        type=int,
+        default=_env_int(ENV_NUM_PROCESSES),
+        help=f"number of processes in the run (or ${ENV_NUM_PROCESSES})",
+    )
+    group.add_argument(
+        "--process-id",
+        type=int,
+        default=_env_int(ENV_PROCESS_ID),
+        help=f"this process's index, 0 to N-1; 0 writes the outputs (or ${ENV_PROCESS_ID})",
+    )
+
+
+def _env_int(name: str) -> int | None:
+    value = os.environ.get(name)
+    return int(value) if value else None
 
 
 def run_main(main: Callable[[], int], prog: str) -> None:

@@ -18,6 +18,7 @@ from pathlib import Path
 from mjxwalk import config as config_lib
 from mjxwalk.cli import add_override_flag, run_main
 from mjxwalk.errors import UserError
+from mjxwalk.train import config_path
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -34,8 +35,6 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from mjxwalk.train import config_path
-
     cfg = config_lib.load(config_path(args.config), args.overrides)
     if cfg.phase != "low_level":
         raise UserError(f"demonstrations are low-level actions; {args.config} is {cfg.phase}")
@@ -47,6 +46,7 @@ def main(argv=None) -> int:
     if not out.parent.is_dir():
         raise UserError(f"the folder of --out ({out.parent}) does not exist")
 
+    # imported only now: they make device arrays, and --help and the checks need none of it
     from mjxwalk.jax_setup import enable_compilation_cache
     from mjxwalk.shaping import demo_set
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import jax
+
 CACHE_ENV = "MJXWALK_JAX_CACHE"
 
 
@@ -23,8 +25,6 @@ def cache_dir() -> Path:
 
 def enable_compilation_cache(path: Path | None = None) -> Path:
     """Turns on JAX's persistent compilation cache for this process (compiles over 1 s)."""
-    import jax
-
     path = Path(path) if path is not None else cache_dir()
     path.mkdir(parents=True, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", str(path))

@@ -18,6 +18,9 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
+from rich import progress as rp
+from rich.console import Console
+from rich.text import Text
 
 from mjxwalk.errors import UserError
 
@@ -191,7 +194,7 @@ class TensorBoardWriter:
     def __init__(self, directory: str | Path, *, flush_secs: float = 30.0):
         global _tensorboard_noted
         self.directory = Path(directory)
-        try:
+        try:  # optional: without it the run goes on, and says so once
             from tensorboardX import SummaryWriter
         except ImportError:
             self._writer = None
@@ -308,8 +311,6 @@ class Progress:
         plain_every_s: float = 10.0,
         clock: Callable[[], float] = time.monotonic,
     ):
-        from rich.console import Console
-
         self.total_updates = int(total_updates)
         self._stream = stream if stream is not None else sys.stdout
         self._clock = clock
@@ -326,9 +327,6 @@ class Progress:
             self._start_rich()
 
     def _start_rich(self) -> None:
-        from rich import progress as rp
-        from rich.text import Text
-
         class TwoLines(rp.Progress):
             """The bar, rates and ETA on one line and the run's counts under it, so each line
             fits an 80-column terminal instead of being cut short."""

@@ -29,45 +29,26 @@ spans every device of every process, and only process 0 writes metrics and check
 
 from __future__ import annotations
 
-import os
+import jax
+import numpy as np
+from jax.experimental import multihost_utils
 
 # replay_groups and check_divisible are the config's plan (mjxwalk.config.plan); named here too
-from mjxwalk.config import Config, ConfigError, check_divisible, replay_groups  # noqa: F401
+from mjxwalk.config import Config, ConfigError, check_divisible, replay_groups
+from mjxwalk.errors import UserError
+
+__all__ = [
+    "AXIS",
+    "check_divisible",
+    "device_count",
+    "initialize_distributed",
+    "is_writer",
+    "make_mesh",
+    "replay_groups",
+    "to_host",
+]
 
 AXIS = "data"
-#: Environment variables read when the flags are not given (JAX also reads
-#: JAX_COORDINATOR_ADDRESS itself).
-ENV_COORDINATOR = "MJXWALK_COORDINATOR"
-ENV_NUM_PROCESSES = "MJXWALK_NUM_PROCESSES"
-ENV_PROCESS_ID = "MJXWALK_PROCESS_ID"
-
-
-def add_distributed_flags(parser) -> None:
-    """The ``--coordinator``, ``--num-processes`` and ``--process-id`` flags of a multi-host run."""
-    group = parser.add_argument_group("several hosts (jax.distributed.initialize)")
-    group.add_argument(
-        "--coordinator",
-        default=os.environ.get(ENV_COORDINATOR),
-        metavar="HOST:PORT",
-        help=f"address of process 0's coordinator (or ${ENV_COORDINATOR})",
-    )
-    group.add_argument(
-        "--num-processes",
-        type=int,
-        default=_env_int(ENV_NUM_PROCESSES),
-        help=f"number of processes in the run (or ${ENV_NUM_PROCESSES})",
-    )
-    group.add_argument(
-        "--process-id",
-        type=int,
-        default=_env_int(ENV_PROCESS_ID),
-        help=f"this process's index, 0 to N-1; 0 writes the outputs (or ${ENV_PROCESS_ID})",
-    )
-
-
-def _env_int(name: str) -> int | None:
-    value = os.environ.get(name)
-    return int(value) if value else None
 
 
 def initialize_distributed(coordinator, num_processes, process_id) -> bool:
@@ -77,14 +58,10 @@ def initialize_distributed(coordinator, num_processes, process_id) -> bool:
     """
     if coordinator is None and num_processes is None and process_id is None:
         return False
-    from mjxwalk.cli import UserError
-
     if None in (coordinator, num_processes, process_id):
         raise UserError("a multi-host run needs --coordinator, --num-processes and --process-id")
     if not 0 <= process_id < num_processes:
         raise UserError(f"--process-id must be in [0, {num_processes}), got {process_id}")
-    import jax
-
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     jax.distributed.initialize(
         coordinator_address=coordinator, num_processes=num_processes, process_id=process_id
@@ -94,8 +71,6 @@ def initialize_distributed(coordinator, num_processes, process_id) -> bool:
 
 def device_count(cfg: Config) -> int:
     """The devices ``train.devices`` asks for, checked against those JAX sees."""
-    import jax
-
     available = jax.device_count()
     wanted = cfg.train.devices
     if wanted == "auto":
@@ -112,9 +87,6 @@ def device_count(cfg: Config) -> int:
 
 def make_mesh(cfg: Config):
     """The 1-D ``data`` mesh over the config's devices (``train.devices``)."""
-    import jax
-    import numpy as np
-
     n = device_count(cfg)
     check_divisible(cfg, n)
     return jax.sharding.Mesh(np.asarray(jax.devices()[:n]), (AXIS,))
@@ -122,18 +94,12 @@ def make_mesh(cfg: Config):
 
 def is_writer() -> bool:
     """Whether this process writes the run's outputs (process 0 of a multi-host run)."""
-    import jax
-
     return jax.process_index() == 0
 
 
 def to_host(tree):
     """``tree`` as host numpy arrays, gathered from every process (a collective: every process
     calls it). In a single process the arrays are returned as they are."""
-    import jax
-
     if jax.process_count() == 1:
         return tree
-    from jax.experimental import multihost_utils
-
     return multihost_utils.process_allgather(tree, tiled=True)

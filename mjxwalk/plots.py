@@ -19,6 +19,8 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from mjxwalk import rundir
 from mjxwalk.metrics_log import read_jsonl
@@ -76,9 +78,6 @@ def running_mean(values: np.ndarray, window: int) -> np.ndarray:
 
 
 def _new_figure(rows: int, cols: int = 1, size=(8.0, 3.0)):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     fig = Figure(figsize=(size[0] * cols, size[1] * rows), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(rows, cols, squeeze=False)

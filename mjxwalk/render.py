@@ -23,6 +23,7 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from mjxwalk.errors import UserError
@@ -85,7 +86,7 @@ def _activate_gl(name: str) -> None:
     OpenGL bindings load for the first time there.
     """
     os.environ["MUJOCO_GL"] = name
-    from mujoco.rendering.classic import gl_context
+    from mujoco.rendering.classic import gl_context  # only once MUJOCO_GL names the backend
 
     current = getattr(gl_context, "GLContext", None)
     module = getattr(current, "__module__", "")
@@ -107,8 +108,6 @@ def make_renderer(model, gl: str, width: int = WIDTH, height: int = HEIGHT):
     Raises:
         UserError: The GL context cannot be created (one line naming ``MUJOCO_GL``).
     """
-    import mujoco
-
     # A GL context whose __init__ failed raises AttributeError from its __del__ when it is freed
     # (mujoco's OSMesa and EGL GLContext), which Python prints as a traceback under our one-line
     # error; the hook drops exactly that report while the failed attempt is freed.
@@ -164,8 +163,6 @@ def trial_frames(qpos0: np.ndarray, trace: np.ndarray, actions: int) -> np.ndarr
 def _add_goal_markers(scene, goal_xy: Sequence[float], radius: float, pelvis: np.ndarray) -> None:
     """Adds the goal disc, its pole and a floor arrow towards it to ``scene`` (after
     ``update_scene``, which rebuilds the scene from the model every frame)."""
-    import mujoco
-
     identity = np.eye(3).ravel()
     gx, gy = float(goal_xy[0]), float(goal_xy[1])
     rgba = np.asarray(GOAL_RGBA, np.float32)
@@ -192,7 +189,7 @@ def _add_goal_markers(scene, goal_xy: Sequence[float], radius: float, pelvis: np
 
 def _caption(frame: np.ndarray, text: str) -> np.ndarray:
     """Burns ``text`` into the top-left corner of an RGB frame, on a dark band."""
-    from PIL import Image, ImageDraw, ImageFont
+    from PIL import Image, ImageDraw, ImageFont  # optional, for --video alone
 
     image = Image.fromarray(frame)
     draw = ImageDraw.Draw(image)
@@ -233,8 +230,7 @@ def write_video(
     Returns:
         The number of frames written.
     """
-    import imageio_ffmpeg
-    import mujoco
+    import imageio_ffmpeg  # optional, for --video alone (check_video_packages)
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

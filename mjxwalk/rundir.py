@@ -16,7 +16,9 @@ Safety rules, so that nothing a user has is lost without being asked:
 * ``--overwrite`` moves the old folder aside to ``<folder>.old-<YYYYmmdd-HHMMSS>`` and never deletes
   it; removing that copy is left to the user.
 * ``--resume`` needs the folder's ``config.yaml`` and leaves it as it is: the saved config is the
-  record of how the run began, and the caller compares it with the new one (``config_mismatch``).
+  record of how the run began. A resumed run continues with it (``resumed_config``): only the keys
+  in ``RESUMABLE_CHANGES`` may change, by ``--set`` or by a ``--config`` that matches it otherwise
+  (``config_mismatch``).
 """
 
 from __future__ import annotations
@@ -29,9 +31,12 @@ from typing import Any
 
 import yaml
 
+from mjxwalk import config as config_lib
 from mjxwalk.errors import UserError
 
 _STAMP = "%Y%m%d-%H%M%S"
+#: Keys that may differ between a run's saved config and the one given with --resume.
+RESUMABLE_CHANGES = ("train.total_updates", "train.devices")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -180,6 +185,48 @@ def saved_config(run: RunDir | str | Path) -> dict:
     if not isinstance(raw, dict):
         raise UserError(f"{path} must hold a mapping at the top level")
     return raw
+
+
+def resumed_config(
+    run_dir: str | Path, overrides, given: Path | None, backend: str
+) -> config_lib.Config:
+    """The config a resumed run continues with, resolved for ``backend``.
+
+    Args:
+        run_dir: The run folder.
+        overrides: ``--set`` assignments; only ``RESUMABLE_CHANGES`` keys may be among them.
+        given: The ``--config`` file given with ``--resume``, or None. It must equal the saved
+            config, overrides applied, but for ``RESUMABLE_CHANGES``; the run then takes it.
+        backend: ``jax.default_backend()``.
+
+    Raises:
+        UserError: No such folder, or a change the rules refuse.
+        ConfigError: The saved or given config is not valid.
+    """
+    if not Path(run_dir).is_dir():
+        raise UserError(f"cannot resume {run_dir}: no such folder")
+    saved = saved_config(run_dir)
+    for assignment in overrides:
+        key = assignment.split("=", 1)[0].strip()
+        if key not in RESUMABLE_CHANGES:
+            raise UserError(
+                f"--set {key} cannot change on --resume (only {', '.join(RESUMABLE_CHANGES)})"
+            )
+    cfg = config_lib.from_dict(saved, overrides)
+    if given is not None:
+        new = config_lib.resolve(config_lib.load(given, overrides), backend)
+        changed = [
+            k
+            for k in config_mismatch(config_lib.to_dict(cfg), config_lib.to_dict(new))
+            if k not in RESUMABLE_CHANGES
+        ]
+        if changed:
+            raise UserError(
+                f"--config differs from the run's saved config in {', '.join(changed)};"
+                " resume without --config, or start a new run"
+            )
+        cfg = new
+    return config_lib.resolve(cfg, backend)
 
 
 def config_mismatch(saved: dict, new: dict) -> list[str]:

@@ -14,7 +14,7 @@
 5. refreshes the acting parameters every ``agent.acting_refresh`` updates (Sec. 3.6.7).
 
 There is no host round-trip inside a chunk; it returns per-chunk sums and a uniform sample of the
-episodes that finished (``mjxwalk.chunk_metrics``), which the host loop (``mjxwalk.train``)
+episodes that finished (``mjxwalk.chunk_metrics``), which the host loop (``mjxwalk.host_loop``)
 turns into means. Saving and restoring a ``TrainState`` is ``mjxwalk.checkpoint``'s.
 """
 

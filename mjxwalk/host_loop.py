@@ -1,0 +1,184 @@
+"""The host loop around the jitted chunk: progress, metrics, checkpoints and signals.
+
+``train(cfg, run, resume)`` builds the trainer (``mjxwalk.trainer``), restores the run's latest
+checkpoint or initialises a fresh state, compiles the chunk once and then runs it until
+``train.total_updates``, Ctrl-C or SIGTERM. Between chunks it prints progress and writes
+``metrics.jsonl`` (``chunk_record``), ``episodes.jsonl``, TensorBoard events and, every
+``train.checkpoint_every`` chunks and at the end, an orbax checkpoint. In a multi-host run every
+process runs the loop in step and only process 0 writes (``mjxwalk.parallel.is_writer``).
+The command line (``python -m mjxwalk.train``) is ``mjxwalk.train``.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.experimental import multihost_utils
+
+from mjxwalk import checkpoint, chunk_metrics, metrics_log, parallel, trainer
+from mjxwalk.errors import UserError
+from mjxwalk.jax_setup import enable_compilation_cache
+from mjxwalk.shaping import demo_set
+from mjxwalk.shaping.explorer import Shaping
+
+#: Chunks in a row whose every update was skipped as non-finite before the run gives up.
+STALLED_CHUNKS = 10
+
+
+class _Nowhere:
+    """The writers and progress display of a process that writes nothing (multi-host, not 0)."""
+
+    def __getattr__(self, name):
+        return lambda *args, **kwargs: None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        return None
+
+
+def _stop_agreed(stop) -> bool:
+    """Whether to stop: this process's signal, or in a multi-host run process 0's, so that every
+    process leaves the loop after the same chunk."""
+    if jax.process_count() == 1:
+        return stop.requested
+    return bool(multihost_utils.broadcast_one_to_all(np.asarray(stop.requested)))
+
+
+def train(cfg, run, resume: bool, make_env=None) -> int:
+    """The host loop. ``make_env(cfg)`` builds the env (the phase's own when None; the tests
+    pass a toy env)."""
+    enable_compilation_cache()
+    t = cfg.train
+    writer = parallel.is_writer()
+    say = print if writer else (lambda *a, **k: None)
+    mesh = parallel.make_mesh(cfg)
+    hosts = f" on {jax.process_count()} hosts" if jax.process_count() > 1 else ""
+    say(
+        f"mjxwalk.train: phase {cfg.phase}, {cfg.env.num_envs} envs on {mesh.size}"
+        f" {jax.devices()[0].platform} device(s) ({jax.devices()[0].device_kind}){hosts},"
+        f" run folder {run.root}"
+    )
+    env = make_env(cfg) if make_env is not None else None
+    shaping = _shaping(cfg, run, env, say) if cfg.shaping.enabled else None
+    trainer_ = trainer.make_train(cfg, env, mesh=mesh, shaping=shaping)
+    ckpts = None
+    if writer:
+        ckpts = checkpoint.Checkpoints(run.checkpoints_dir, keep=t.keep_checkpoints)
+    elif resume and run.checkpoints_dir.is_dir():
+        ckpts = checkpoint.Checkpoints(run.checkpoints_dir, read_only=True)
+    abstract = trainer_.abstract_state(jax.random.PRNGKey(cfg.seed))
+    if resume and ckpts is not None and ckpts.latest_step() is not None:
+        state = checkpoint.restore_state(ckpts, abstract, trainer_, cfg)
+        say(f"resumed from checkpoint {ckpts.latest_step()} ({int(state.updates)} updates)")
+    else:
+        if resume:
+            say("no checkpoint in the run folder yet; starting it from the beginning")
+        state = trainer_.jit_init()(jax.random.PRNGKey(cfg.seed))
+
+    start = time.monotonic()
+    chunk = trainer_.jit_chunk().lower(state).compile()
+    compile_s = time.monotonic() - start
+
+    if writer:
+        metrics_file = metrics_log.JsonlWriter(run.metrics_path)
+        episodes_file = metrics_log.JsonlWriter(run.episodes_path)
+        board = metrics_log.TensorBoardWriter(run.tb_dir)
+        progress_display = metrics_log.Progress(t.total_updates)
+    else:
+        metrics_file = episodes_file = board = progress_display = _Nowhere()
+    chunks_done = stalled = 0
+    with metrics_log.StopSignal() as stop, progress_display as progress:
+        progress.compile_done(compile_s)
+        while int(state.updates) < t.total_updates and not _stop_agreed(stop):
+            tic = time.monotonic()
+            state, out = chunk(state)
+            jax.block_until_ready(state.updates)
+            seconds = time.monotonic() - tic
+            chunks_done += 1
+            record = chunk_record(trainer_, state, out, seconds)
+            metrics_file.write(record)
+            for row in chunk_metrics.episodes(out):
+                episodes_file.write({"update": record["update"], **row})
+            board.scalars(record, record["update"])
+            progress.update(
+                {
+                    **record,
+                    "episode_reward": record["episode_return_mean"],
+                    "actions_before_fall": record["actions_before_fall_mean"],
+                }
+            )
+            if chunks_done % t.checkpoint_every == 0:
+                checkpoint.save_state(ckpts, state, cfg)
+            stalled = (
+                stalled + 1
+                if record["skipped_updates_chunk"] and not record["chunk_updates"]
+                else 0
+            )
+            if stalled >= STALLED_CHUNKS:
+                checkpoint.save_state(ckpts, state, cfg)
+                raise UserError(
+                    f"training diverged: every update of the last {STALLED_CHUNKS} chunks had a"
+                    f" non-finite loss or gradient (checkpoint {int(state.updates)} saved);"
+                    " lower agent.learning_rate or set agent.grad_clip"
+                )
+        checkpoint.save_state(ckpts, state, cfg)
+    stopped = stop.requested or int(state.updates) < t.total_updates
+    why = "stop requested" if stopped else "budget reached"
+    say(
+        f"{why}: {int(state.updates)} updates, {trainer.u64_value(state.env_steps)} env steps;"
+        f" checkpoint {int(state.updates)} saved in {run.checkpoints_dir}"
+    )
+    for closer in (metrics_file, episodes_file, board, ckpts):
+        if closer is not None:
+            closer.close()
+    return 0
+
+
+def _shaping(cfg, run, env, say):
+    """The shaping explorer of the run: its demonstration set is read from ``shaping.demo_file``,
+    or from the run folder's ``demos.npz``, which is recorded first when it is missing."""
+    s = cfg.shaping
+    path = Path(s.demo_file) if s.demo_file else run.demos_path
+    if path.is_file() or s.demo_file:
+        demos = demo_set.load(path, cfg)
+        say(f"shaping with the {len(demos.codes)} demonstrations of {path}")
+    else:
+        demos = demo_set.build(cfg, say)
+        if parallel.is_writer():
+            demo_set.save(path, demos)
+            say(f"  saved as {path}")
+    if not demos.lengths.any():
+        raise UserError(
+            f"every demonstration in {path} fell at its first command; nothing to shape with"
+            " (a finer env.step_fraction and a faster env.control_hz help)"
+        )
+    return Shaping(
+        codes=jnp.asarray(demos.codes),
+        goals=jnp.asarray(demos.goals),
+        lengths=jnp.asarray(demos.lengths),
+        probability=s.probability,
+        per=s.per,
+        mutation=s.mutation,
+    )
+
+
+def chunk_record(trainer_, state, out, seconds: float) -> dict:
+    """The metrics.jsonl line of one chunk."""
+    summary = chunk_metrics.summarise(out)
+    env_steps_chunk = trainer_.cfg.train.iterations_per_chunk * trainer_.num_envs
+    return {
+        "update": int(state.updates),
+        "env_steps": trainer.u64_value(state.env_steps),
+        "episodes": trainer.u64_value(state.episodes),
+        "skipped_updates": int(state.skipped_updates),
+        **summary,
+        "chunk_seconds": seconds,
+        "updates_per_s": summary["chunk_updates"] / seconds,
+        "env_steps_per_s": env_steps_chunk / seconds,
+    }
