@@ -1,7 +1,9 @@
-"""The Atlas model: loading for MuJoCo and MJX, and the joint, body and site tables.
+"""The Atlas model: loading for MuJoCo and MJX, the joint, body and site tables, and the numbers
+copied from the model (the ``stand`` targets, the legs' geometry and masses, the footprint).
 
 The MJCF lives in ``assets/atlas/`` (see the header of ``atlas.xml`` for what it simplifies). This
-module is the one place that knows its names: every other module asks for indices here.
+module is the one place that knows its names and numbers: every other module asks for indices
+and constants here.
 
 Two orders of the 30 joints matter:
 
@@ -20,6 +22,7 @@ from typing import Literal
 
 import mujoco
 import numpy as np
+from mujoco import mjx
 
 ASSET_DIR = Path(__file__).resolve().parent.parent / "assets" / "atlas"
 SCENE_XML = ASSET_DIR / "scene.xml"
@@ -45,8 +48,8 @@ WALKING_JOINT_NAMES: tuple[str, ...] = tuple(
 HELD_JOINT_NAMES: tuple[str, ...] = tuple(n for n in JOINT_NAMES if n not in WALKING_JOINT_NAMES)
 
 #: Each foot touches the floor through six small spheres (``atlas.xml``'s header says why), one
-#: under each corner of its footprint, in the order of ``mjxwalk.env.geometry.FOOT_CORNERS``
-#: (counter-clockwise seen from above, starting at the heel's right corner).
+#: under each corner of its footprint, in the order of ``FOOT_CORNERS`` (counter-clockwise seen
+#: from above, starting at the heel's right corner).
 FOOT_CORNER_NAMES = ("heel_right", "sole_right", "toe_right", "toe_left", "sole_left", "heel_left")
 #: The foot contact geoms: the left foot's six, then the right foot's.
 FOOT_GEOM_NAMES: tuple[str, ...] = tuple(
@@ -61,6 +64,82 @@ VISUAL_GROUP = 2
 
 ContactSet = Literal["full", "feet", "none"]
 CONTACT_SETS: tuple[str, ...] = ("full", "feet", "none")
+
+# --- Numbers copied from the model ---------------------------------------------------------------
+# The step generator, the leg kinematics and the contact geometry use these constants (so that jit
+# folds them) rather than a compiled model's arrays; the tests check each copy against the model.
+
+#: The ``stand`` keyframe's servo targets in the DRC order (assets/atlas/scene.xml); the test
+#: suite checks this copy against the compiled model.
+STAND_CTRL = np.array(
+    [0.0, 0.0, 0.0, 0.0]
+    + [0.0, 0.0, -0.163, 0.4, -0.237, 0.0] * 2
+    + [0.0, -1.3, 0.0, 0.3, 0.0, 0.0, 0.0]
+    + [0.0, 1.3, 0.0, -0.3, 0.0, 0.0, 0.0]
+)
+#: The left and right leg's six joints (hpz, hpx, hpy, kny, aky, akx) within the DRC order.
+LEFT_LEG = slice(JOINT_NAMES.index("l_leg_hpz"), JOINT_NAMES.index("l_leg_akx") + 1)
+RIGHT_LEG = slice(JOINT_NAMES.index("r_leg_hpz"), JOINT_NAMES.index("r_leg_akx") + 1)
+
+#: Everything but the two legs (pelvis, back, torso, head, arms) at the stand pose: mass (kg) and
+#: CoM in the pelvis frame. Computed with MuJoCo from atlas.xml at the stand keyframe; checked by
+#: the tests.
+UPPER_MASS = 138.02824
+UPPER_COM = np.array([-0.00691477, 0.00130678, 0.42486329])
+
+#: Sole centre (the ``*_sole`` site, the middle of the footprint) relative to the ankle point.
+SOLE_CENTRE_X = 0.041
+
+# Geometry of the left leg, from assets/atlas/atlas.xml (the right leg mirrors y); the chain is
+# drawn in ``mjxwalk.env.leg_ik``'s docstring.
+HIP_Y = 0.089  # l_uglut pos: the hpz / hpx point
+HIP_PITCH_OFFSET = (0.05, 0.0225, -0.066)  # l_uleg pos: hpy's anchor relative to the hip point
+THIGH = (-0.05, 0.0, -0.374)  # l_lleg pos: the knee relative to hpy's anchor
+SHIN = (0.0, 0.0, -0.422)  # l_talus pos: the ankle relative to the knee
+
+# Link masses (kg) and centres of mass in each link's own frame (left leg; y mirrors), in chain
+# order: uglut, lglut, uleg, lleg, talus, foot. MuJoCo's body_mass and body_ipos.
+LINK_NAMES = ("uglut", "lglut", "uleg", "lleg", "talus", "foot")
+LINK_MASS = np.array([1.959, 0.898, 8.204, 4.515, 0.125, 2.41])
+LINK_COM = np.array(
+    [
+        [0.00529262, -0.00344732, 0.00313046],
+        [0.0133341, 0.0170484, -0.0312052],
+        [0.0, 0.0, -0.21],
+        [0.001, 0.0, -0.187],
+        [0.0, 0.0, 0.0],
+        [0.027, 0.0, -0.067],
+    ]
+)
+
+# The foot's footprint, from assets/atlas/atlas.xml, body l_foot (r_foot is identical). Each foot
+# touches the floor through six spheres (class "foot", radius 5 mm), one under each corner of the
+# reference's two foot boxes (now visual only), centred on the corner's x, y and one radius above
+# the box bottom, so each sphere's lowest point is exactly one of the corners below:
+#   sole box: half sizes (0.1135, 0.0669435, 0.025) at pos (0.023, 0, -0.049119)
+#     -> x in [0.023 - 0.1135, 0.023 + 0.1135] = [-0.0905, 0.1365], y in +-0.0669435,
+#        bottom face z = -0.049119 - 0.025 = -0.074119.
+#   toe plate: half sizes (0.05, 0.04, 0.01) at pos (0.1225, 0, -0.0641)
+#     -> x in [0.0725, 0.1725], y in +-0.04, bottom face z = -0.0641 - 0.01 = -0.0741.
+# The toe plate's back corners (x = 0.0725) lie inside the sole's rectangle and have no sphere, so
+# the footprint's hull has six corners, and they are the contact points (``FOOT_GEOM_NAMES`` lists
+# the spheres in this order). The toe's bottom is 19 um above the sole's; each corner keeps its own
+# box's bottom z rather than rounding both to one plane (the difference is far below any contact
+# threshold). The order walks the footprint counter-clockwise seen from above.
+_SOLE_Z = -0.049119 - 0.025
+_TOE_Z = -0.0641 - 0.01
+#: The footprint's corners in the foot body's frame (m), ``FOOT_CORNER_NAMES`` order.
+FOOT_CORNERS = np.array(
+    [
+        [-0.0905, -0.0669435, _SOLE_Z],  # heel, right side
+        [0.1365, -0.0669435, _SOLE_Z],  # sole front, right side
+        [0.1725, -0.04, _TOE_Z],  # toe tip, right side
+        [0.1725, 0.04, _TOE_Z],  # toe tip, left side
+        [0.1365, 0.0669435, _SOLE_Z],  # sole front, left side
+        [-0.0905, 0.0669435, _SOLE_Z],  # heel, left side
+    ]
+)
+NUM_FOOT_CORNERS = FOOT_CORNERS.shape[0]
 
 
 def _mj_id(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str) -> int:
@@ -108,8 +187,6 @@ def load_mjx_model(contacts: ContactSet = "full", impl: str | None = None):
     Returns:
       ``(mj_model, mjx_model)``: the host model the MJX one was built from, and the MJX model.
     """
-    from mujoco import mjx  # imported here so that host-only users need no JAX set-up
-
     mj_model = load_model(contacts=contacts, visual=False)
     return mj_model, mjx.put_model(mj_model, impl=impl)
 
@@ -178,8 +255,6 @@ def describe(model: mujoco.MjModel) -> Atlas:
 
 def humanoid_xml() -> Path:
     """The classic MJX humanoid shipped inside the mujoco-mjx wheel (a speed reference)."""
-    from mujoco import mjx
-
     path = Path(os.path.dirname(mjx.__file__)) / "test_data" / "humanoid" / "humanoid.xml"
     if not path.exists():
         raise FileNotFoundError(f"the mujoco-mjx wheel has no humanoid model at {path}")

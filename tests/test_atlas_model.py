@@ -184,17 +184,15 @@ def test_stand_keyframe_puts_com_inside_support_polygon(mj_model, atlas_tables):
 def test_feet_touch_through_spheres_at_the_footprint_corners(mj_model, atlas_tables):
     """Each foot's contact spheres hang one radius below the foot-frame ``FOOT_CORNERS``, in that
     order, so the support polygon and the contact points agree; the boxes are visual only."""
-    from mjxwalk.env import geometry
-
     g = atlas_tables.foot_geoms.reshape(2, -1)
-    assert g.shape == (2, geometry.NUM_FOOT_CORNERS)
+    assert g.shape == (2, atlas.NUM_FOOT_CORNERS)
     for side, foot in enumerate(atlas_tables.foot_bodies):
         assert np.all(mj_model.geom_bodyid[g[side]] == foot)
         assert np.all(mj_model.geom_type[g[side]] == mujoco.mjtGeom.mjGEOM_SPHERE)
         radius = mj_model.geom_size[g[side], 0]
         assert np.all((radius > 0.001) & (radius < 0.01))
         bottom = mj_model.geom_pos[g[side]] - radius[:, None] * np.array([0.0, 0.0, 1.0])
-        np.testing.assert_allclose(bottom, geometry.FOOT_CORNERS, atol=1e-9)
+        np.testing.assert_allclose(bottom, atlas.FOOT_CORNERS, atol=1e-9)
         # Nothing else on the foot collides (the reference's boxes stay only as visual geoms).
         on_foot = np.flatnonzero(mj_model.geom_bodyid == foot)
         colliding = on_foot[mj_model.geom_contype[on_foot] != 0]

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from matplotlib.path import Path
 
+from mjxwalk import atlas
 from mjxwalk.env import geometry
 
 # Compiled once per session; the unbatched eager calls are compared against these below.
@@ -19,7 +20,7 @@ hull_jit = jax.jit(geometry.convex_hull)
 hull_batch = jax.jit(jax.vmap(geometry.convex_hull))
 support_jit = jax.jit(geometry.support_polygon)
 
-# Hand-derived footprint numbers (see geometry.FOOT_CORNERS): heel and sole-front x, toe-tip x,
+# Hand-derived footprint numbers (see atlas.FOOT_CORNERS): heel and sole-front x, toe-tip x,
 # sole and toe half widths.
 HEEL, FRONT, TOE = -0.0905, 0.1365, 0.1725
 HALF_W, TOE_W = 0.0669435, 0.04
@@ -275,7 +276,7 @@ def test_foot_corners_from_mjcf():
         [FRONT, HALF_W, -SOLE_BOTTOM],
         [HEEL, HALF_W, -SOLE_BOTTOM],
     ]
-    np.testing.assert_allclose(geometry.FOOT_CORNERS, expected, atol=1e-12)
+    np.testing.assert_allclose(atlas.FOOT_CORNERS, expected, atol=1e-12)
 
 
 def test_sole_corners_world_applies_pose():
@@ -321,7 +322,7 @@ def test_support_polygon_foot_on_outer_edge():
     # its outer long side (heel and sole-front corners at local y = +0.0669435) lies on the floor
     # at world y = 0.18. Its outer toe tip (local y = 0.04) is then 0.0269435 * sin(0.3) = 8 mm up.
     rot = _rot_x(-0.3)
-    edge_local = geometry.FOOT_CORNERS[5]
+    edge_local = atlas.FOOT_CORNERS[5]
     left_pos = np.array([0.0, 0.18, 0.0]) - rot @ np.array([0.0, *edge_local[1:]])
     pos = np.array([left_pos, [0.0, -FEET_Y, SOLE_BOTTOM]])
     corners = geometry.sole_corners_world(pos, np.stack([rot, np.eye(3)]))

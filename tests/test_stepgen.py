@@ -21,10 +21,11 @@ import mujoco
 import numpy as np
 import pytest
 
+from mjxwalk import atlas
 from mjxwalk.env import leg_ik, stepgen
 
 LEFT, RIGHT = 1.0, -1.0
-LEGS = ((LEFT, stepgen.LEFT_LEG, "l"), (RIGHT, stepgen.RIGHT_LEG, "r"))
+LEGS = ((LEFT, atlas.LEFT_LEG, "l"), (RIGHT, atlas.RIGHT_LEG, "r"))
 
 
 def _body(model, name):
@@ -40,7 +41,7 @@ def _leg_pose_in_pelvis(mj_model, atlas_tables, q, leg, prefix):
     r0 = data.xmat[atlas_tables.pelvis_body].reshape(3, 3)
     p0 = data.xpos[atlas_tables.pelvis_body]
     foot = _body(mj_model, f"{prefix}_foot")
-    ids = [_body(mj_model, f"{prefix}_{link}") for link in leg_ik.LINK_NAMES]
+    ids = [_body(mj_model, f"{prefix}_{link}") for link in atlas.LINK_NAMES]
     mass = mj_model.body_mass[ids]
     com = mass @ data.xipos[ids] / mass.sum()
     return (
@@ -90,19 +91,19 @@ def test_inverse_kinematics_round_trip():
 
 
 def test_stand_constants_match_the_compiled_model(mj_model, atlas_tables):
-    np.testing.assert_array_equal(atlas_tables.stand_ctrl, stepgen.STAND_CTRL)
+    np.testing.assert_array_equal(atlas_tables.stand_ctrl, atlas.STAND_CTRL)
     data = mujoco.MjData(mj_model)
     data.qpos[:] = atlas_tables.stand_qpos
     mujoco.mj_kinematics(mj_model, data)
-    legs = {_body(mj_model, f"{s}_{link}") for s in "lr" for link in leg_ik.LINK_NAMES}
+    legs = {_body(mj_model, f"{s}_{link}") for s in "lr" for link in atlas.LINK_NAMES}
     upper = [b for b in range(1, mj_model.nbody) if b not in legs]
     mass = mj_model.body_mass[upper]
     r0 = data.xmat[atlas_tables.pelvis_body].reshape(3, 3)
     com = r0.T @ (mass @ data.xipos[upper] / mass.sum() - data.xpos[atlas_tables.pelvis_body])
-    assert mass.sum() == pytest.approx(stepgen.UPPER_MASS, rel=1e-6)
-    np.testing.assert_allclose(com, stepgen.UPPER_COM, atol=1e-6)
+    assert mass.sum() == pytest.approx(atlas.UPPER_MASS, rel=1e-6)
+    np.testing.assert_allclose(com, atlas.UPPER_COM, atol=1e-6)
     sole = data.site_xpos[atlas_tables.sole_sites[0]] - data.xpos[atlas_tables.foot_bodies[0]]
-    assert sole[0] == pytest.approx(stepgen.SOLE_CENTRE_X, abs=1e-6)
+    assert sole[0] == pytest.approx(atlas.SOLE_CENTRE_X, abs=1e-6)
     width = np.diff(data.xpos[atlas_tables.foot_bodies, 1])[0]
     assert -width == pytest.approx(stepgen.GaitParams().stance_width, abs=1e-6)
     # The stand pose counts as uncrouched.
@@ -133,8 +134,8 @@ def _footsteps():
 def _relative_feet(ctrl, swing):
     """Swing-foot ankle relative to the stance ankle (stance-foot frame) and relative yaw, by
     forward kinematics of a target vector."""
-    left, left_rot = leg_ik.forward(ctrl[stepgen.LEFT_LEG], LEFT)
-    right, right_rot = leg_ik.forward(ctrl[stepgen.RIGHT_LEG], RIGHT)
+    left, left_rot = leg_ik.forward(ctrl[atlas.LEFT_LEG], LEFT)
+    right, right_rot = leg_ik.forward(ctrl[atlas.RIGHT_LEG], RIGHT)
     (sw, sw_rot), (st, st_rot) = ((left, left_rot), (right, right_rot))[:: 1 if swing == 0 else -1]
     yaw = lambda r: np.arctan2(r[1, 0], r[0, 0])  # noqa: E731
     stance_yaw = yaw(np.asarray(st_rot))
@@ -146,9 +147,9 @@ def _relative_feet(ctrl, swing):
 def test_targets_at_start_are_the_stand_pose():
     for action in (0, 1):
         ctrl = _targets_at(PARAMS, stepgen.paper_request(PARAMS, action), 0.0)
-        np.testing.assert_allclose(ctrl, stepgen.STAND_CTRL, atol=1e-5)
+        np.testing.assert_allclose(ctrl, atlas.STAND_CTRL, atol=1e-5)
     first_turn = jax.tree.map(lambda x: x[0], stepgen.turn_requests(PARAMS, 1.0))
-    np.testing.assert_allclose(_targets_at(PARAMS, first_turn, 0.0), stepgen.STAND_CTRL, atol=1e-5)
+    np.testing.assert_allclose(_targets_at(PARAMS, first_turn, 0.0), atlas.STAND_CTRL, atol=1e-5)
 
 
 def test_targets_put_the_swing_foot_where_the_plan_says():
@@ -174,7 +175,7 @@ def test_planned_com_sits_over_the_stance_sole_in_single_support():
             jax.vmap(stepgen.planned_com, in_axes=(None, None, 0))(PARAMS, request, times)
         )
         inward = PARAMS.com_inset * (1 if int(request.swing) == 0 else -1)
-        np.testing.assert_allclose(com[:, 0], stepgen.SOLE_CENTRE_X + PARAMS.com_forward, atol=1e-6)
+        np.testing.assert_allclose(com[:, 0], atlas.SOLE_CENTRE_X + PARAMS.com_forward, atol=1e-6)
         np.testing.assert_allclose(com[:, 1], inward, atol=1e-6, err_msg=name)
         # ... which is well inside the sole box (0.227 m x 0.134 m, centred on SOLE_CENTRE_X).
         assert abs(inward) < 0.067 - 0.03
@@ -316,7 +317,7 @@ def test_actions_run_in_lock_step_and_start_from_the_stand_pose(action_rollout, 
     # Re-based on the measured feet, the first targets are the stand pose, up to what the
     # start jitter (0.002 rad on every joint, a few mm at the feet) asks of the IK (~0.01 rad).
     np.testing.assert_allclose(
-        trace.ctrl[:, 0], np.broadcast_to(stepgen.STAND_CTRL, (batch, 30)), atol=0.02
+        trace.ctrl[:, 0], np.broadcast_to(atlas.STAND_CTRL, (batch, 30)), atol=0.02
     )
 
 

@@ -27,7 +27,7 @@
     through six spheres of radius 5 mm, one under each corner of the footprint (the sole's four and
     the toe plate's two front ones; its back corners lie inside the sole), each centred on the
     corner's x, y and 5 mm above the box bottom, so the sphere's lowest point is the box corner: the
-    sole's bottom and the footprint are where the boxes put them (mjxwalk/env/geometry.py's
+    sole's bottom and the footprint are where the boxes put them (mjxwalk/atlas.py's
     FOOT_CORNERS lists the same six points, in the same order). Why not the boxes: MJX's plane-box
     collision (mujoco/mjx/_src/collision_convex.py, plane_convex) keeps only the box corners within
     1 mm of the deepest one, so a 0.227 m sole tilted by more than about 0.3 degrees stands on one or

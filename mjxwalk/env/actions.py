@@ -19,7 +19,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-NUM_JOINTS = 15
+from mjxwalk.atlas import WALKING_JOINT_NAMES
+
+#: Fields in a code: one per walking joint, 15.
+NUM_JOINTS = len(WALKING_JOINT_NAMES)
 #: Every action of the low-level space: 3 ** 15.
 NUM_ACTIONS = 3**NUM_JOINTS
 KEEP, INCREASE, DECREASE, INVALID = 0b00, 0b01, 0b10, 0b11

@@ -10,38 +10,9 @@ from __future__ import annotations
 import chex
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
 
-# --- Atlas foot footprint ------------------------------------------------------------------------
-# From assets/atlas/atlas.xml, body l_foot (r_foot is identical). Each foot touches the floor
-# through six spheres (class "foot", radius 5 mm), one under each corner of the reference's two
-# foot boxes (now visual only), centred on the corner's x, y and one radius above the box bottom,
-# so each sphere's lowest point is exactly one of the corners below:
-#   sole box: half sizes (0.1135, 0.0669435, 0.025) at pos (0.023, 0, -0.049119)
-#     -> x in [0.023 - 0.1135, 0.023 + 0.1135] = [-0.0905, 0.1365], y in +-0.0669435,
-#        bottom face z = -0.049119 - 0.025 = -0.074119.
-#   toe plate: half sizes (0.05, 0.04, 0.01) at pos (0.1225, 0, -0.0641)
-#     -> x in [0.0725, 0.1725], y in +-0.04, bottom face z = -0.0641 - 0.01 = -0.0741.
-# The toe plate's back corners (x = 0.0725) lie inside the sole's rectangle and have no sphere, so
-# the footprint's hull has six corners, and they are the contact points (mjxwalk.atlas's
-# FOOT_GEOM_NAMES lists the spheres in this order). The toe's bottom is 19 um above the sole's;
-# each corner keeps its own box's bottom z rather than rounding both to one plane (the difference
-# is far below any contact threshold). The order walks the footprint counter-clockwise seen from
-# above.
-_SOLE_Z = -0.049119 - 0.025
-_TOE_Z = -0.0641 - 0.01
-FOOT_CORNERS = np.array(
-    [
-        [-0.0905, -0.0669435, _SOLE_Z],  # heel, right side
-        [0.1365, -0.0669435, _SOLE_Z],  # sole front, right side
-        [0.1725, -0.04, _TOE_Z],  # toe tip, right side
-        [0.1725, 0.04, _TOE_Z],  # toe tip, left side
-        [0.1365, 0.0669435, _SOLE_Z],  # sole front, left side
-        [-0.0905, 0.0669435, _SOLE_Z],  # heel, left side
-    ]
-)
-NUM_FOOT_CORNERS = FOOT_CORNERS.shape[0]
+from mjxwalk.atlas import FOOT_CORNERS, NUM_FOOT_CORNERS
 
 # Total normal force (N) at or below which there is no contact to take a centre of pressure of.
 COP_FORCE_EPS = 1e-6
@@ -172,7 +143,7 @@ def sole_corners_world(foot_pos: jax.Array, foot_rot: jax.Array) -> jax.Array:
             are the body axes in world coordinates, so ``world = pos + rot @ local``.
 
     Returns:
-        (12, 3): the left foot's 6 corners (``FOOT_CORNERS`` order), then the right foot's 6.
+        (12, 3): the left foot's 6 corners (``atlas.FOOT_CORNERS`` order), then the right foot's 6.
     """
     foot_pos, foot_rot = jnp.asarray(foot_pos), jnp.asarray(foot_rot)
     chex.assert_shape(foot_pos, (2, 3))

@@ -2,15 +2,16 @@
 
 Every function works on one leg of one robot (no batch axis) and can be jitted and vmapped. Poses
 are in the pelvis frame; a leg's six angles are in the DRC order (hpz, hpx, hpy, kny, aky, akx),
-as in ``data.ctrl[4:10]`` (left) and ``data.ctrl[10:16]`` (right). ``side`` is +1 for the left leg
-and -1 for the right; it may be a traced value.
+as in ``data.ctrl[atlas.LEFT_LEG]`` and ``data.ctrl[atlas.RIGHT_LEG]``. ``side`` is +1 for the left
+leg and -1 for the right; it may be a traced value.
 
-The chain, from ``assets/atlas/atlas.xml`` (every body frame is world-aligned at q = 0):
+The chain, from ``assets/atlas/atlas.xml`` (every body frame is world-aligned at q = 0; the
+lengths and masses are ``mjxwalk.atlas``'s, for the left leg, the right mirroring y):
 
-    pelvis -> hip point H = (0, +-0.089, 0): hpz (about z), then hpx (about x), both at H
-           -> D1 = (0.05, +-0.0225, -0.066), in the frame after hpz and hpx: hpy (about y)
-           -> T2 = (-0.05, 0, -0.374): kny (about y)
-           -> T3 = (0, 0, -0.422): the ankle point A, where aky (about y) and akx (about x) cross.
+    pelvis -> hip point H = (0, +-HIP_Y, 0): hpz (about z), then hpx (about x), both at H
+           -> D1 = HIP_PITCH_OFFSET, in the frame after hpz and hpx: hpy (about y)
+           -> T2 = THIGH: kny (about y)
+           -> T3 = SHIN: the ankle point A, where aky (about y) and akx (about x) cross.
     The foot body's origin is A.
 
 Why the inverse is exact (no iteration needed): the hip pitch axis is offset from the yaw/roll
@@ -36,26 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-# --- Geometry of the left leg, from assets/atlas/atlas.xml (the right leg mirrors y) -------------
-HIP_Y = 0.089  # l_uglut pos: the hpz / hpx point
-HIP_PITCH_OFFSET = (0.05, 0.0225, -0.066)  # l_uleg pos: hpy's anchor relative to the hip point
-THIGH = (-0.05, 0.0, -0.374)  # l_lleg pos: the knee relative to hpy's anchor
-SHIN = (0.0, 0.0, -0.422)  # l_talus pos: the ankle relative to the knee
-
-# Link masses (kg) and centres of mass in each link's own frame (left leg; y mirrors), in chain
-# order: uglut, lglut, uleg, lleg, talus, foot. MuJoCo's body_mass and body_ipos.
-LINK_NAMES = ("uglut", "lglut", "uleg", "lleg", "talus", "foot")
-LINK_MASS = np.array([1.959, 0.898, 8.204, 4.515, 0.125, 2.41])
-LINK_COM = np.array(
-    [
-        [0.00529262, -0.00344732, 0.00313046],
-        [0.0133341, 0.0170484, -0.0312052],
-        [0.0, 0.0, -0.21],
-        [0.001, 0.0, -0.187],
-        [0.0, 0.0, 0.0],
-        [0.027, 0.0, -0.067],
-    ]
-)
+from mjxwalk.atlas import HIP_PITCH_OFFSET, HIP_Y, LINK_COM, LINK_MASS, SHIN, THIGH
 
 _THIGH_LEN = float(np.hypot(THIGH[0], THIGH[2]))
 _SHIN_LEN = float(np.hypot(SHIN[0], SHIN[2]))

@@ -17,13 +17,11 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from mjxwalk.atlas import Atlas
-from mjxwalk.env import geometry
+from mjxwalk.atlas import NUM_FOOT_CORNERS, Atlas
+from mjxwalk.env import actions, geometry
 
-#: Sole corners per foot and in both feet (the support polygon has at most this many vertices).
-CORNERS_PER_FOOT = geometry.FOOT_CORNERS.shape[0]
-NUM_CORNERS = 2 * CORNERS_PER_FOOT
-NUM_WALKING = 15
+#: Sole corners in both feet (the support polygon has at most this many vertices).
+NUM_CORNERS = 2 * NUM_FOOT_CORNERS
 
 
 def low_level_layout(history: int) -> tuple[tuple[str, int], ...]:
@@ -54,7 +52,7 @@ def low_level_layout(history: int) -> tuple[tuple[str, int], ...]:
         ("goal_distance", 1),  # m, pelvis to goal on the ground
         ("goal_angle", 1),  # rad in (-pi, pi], from the pelvis heading to the goal, left positive
         ("fallen", 1),
-        ("action_history", NUM_WALKING * history),
+        ("action_history", actions.NUM_JOINTS * history),
     )
 
 

@@ -1,4 +1,4 @@
-"""The step generator: a quasi-static footstep -> joint position targets for all 30 servos.
+"""The step generator's plan: a quasi-static footstep -> joint position targets for 30 servos.
 
 One footstep (``StepRequest``) runs through five phases, whose durations are ``GaitParams``
 fields:
@@ -17,43 +17,13 @@ that the whole-body CoM (legs from ``leg_ik.leg_com``, the rest held at the stan
 the planned CoM point, and both legs come from ``leg_ik.inverse``. The arms, neck and back hold
 their ``stand`` targets.
 
-The plan itself (``targets_at``, ``trajectory``) is open loop. ``closed_loop_targets`` adds the
-feedback that the soft MuJoCo floor makes necessary (``balance_shift``, ``level_pelvis``,
-``track_feet``), and ``rollout_footstep`` runs it in MJX.
+The plan itself (``targets_at``, ``trajectory``) is open loop. ``stepgen.feedback`` adds the
+feedback that the soft MuJoCo floor makes necessary, and ``stepgen.rollout`` runs it in MJX.
 
 Paper mapping (Sec. 3.4.1): actions 0 and 1 step forward with the left and right foot from feet
 side by side; actions 2 and 3 bring the left and right foot from behind to beside the other
 (``paper_request``). The turning actions 4 and 5 are two footsteps with a yaw change
-(``turn_requests``).
-
-High-level actions: ``rollout_action(mjx_model, params, gains, bodies, data, action, n_steps)``
-runs action 0-5 from any state in ``n_steps = action_steps(params, dt)`` physics steps (two
-footsteps' worth, the same for every action so that a vmapped batch stays in lock-step). Actions
-0-3 are one footstep and then its end pose held under feedback; 4 and 5 are two footsteps of half
-the steps each (``action_requests``). Each footstep starts from the measured feet (``track_feet``)
-and the first from the measured crouch (``measured_crouch``), so any action may follow any other.
-
-Feedback used in MJX, all in ``closed_loop_targets``, at every physics step (5 ms):
-
-- ``track_feet``: the request is re-based on the measured feet at the footstep's start and at
-  touchdown, so that actions chain from wherever the feet really are.
-- ``balance_shift``: the planned CoM point moves against the measured CoM error and (low-passed,
-  ``BalanceGains.vel_filter``) velocity. Needed because one foot on MuJoCo's soft floor is
-  statically unstable (see its docstring); open loop, the robot rolls over the stance foot during
-  the weight shift.
-- ``level_pelvis``: stance-hip roll and pitch corrections against the measured pelvis tilt, so
-  the hip servos' give under the upper body does not put the swing foot down inside its target.
-
-Status (measured with ``benchmarks/stepgen_actions.py``, docs/step-generator.md): the plan, the IK
-and the action plumbing are tested and exact, and in MJX the actions walk: 20 of 20 random legal
-sequences of six actions from jittered ``stand`` states stayed up, a forward step pair (0 then 3)
-advances the pelvis 0.19 m, and every turn lands at 10 +- 3 degrees (8.2 to 12.6 either way): both
-feet twist on the floor by 1-3 degrees per footstep in the swing's direction, so a turn is planned
-``turn_creep`` (1.8 degrees) short of ``turn_angle`` (``action_requests``). What made it
-work is the foot contact (``assets/atlas/atlas.xml``): corner spheres instead of the sole boxes,
-whose MJX plane-box collision keeps only the corners within 1 mm of the deepest one (a tilted foot
-stood on one corner), and an overdamped contact (``solref 0.01 2``), without which the stance foot
-bounced, spun and slid in single support.
+(``turn_requests``). ``action_requests`` gives every action 0-5 as two footsteps.
 
 Everything here is pure ``jnp`` on one robot: ``targets_at`` can be jitted and vmapped over
 requests and times. ``trajectory`` needs the phase durations as Python numbers (they fix the
@@ -69,30 +39,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from mjxwalk.atlas import JOINT_NAMES
+from mjxwalk.atlas import LEFT_LEG, RIGHT_LEG, SOLE_CENTRE_X, STAND_CTRL, UPPER_COM, UPPER_MASS
 from mjxwalk.env import leg_ik
-
-#: The ``stand`` keyframe's servo targets in the DRC order (assets/atlas/scene.xml); the test
-#: suite checks this copy against the compiled model.
-STAND_CTRL = np.array(
-    [0.0, 0.0, 0.0, 0.0]
-    + [0.0, 0.0, -0.163, 0.4, -0.237, 0.0] * 2
-    + [0.0, -1.3, 0.0, 0.3, 0.0, 0.0, 0.0]
-    + [0.0, 1.3, 0.0, -0.3, 0.0, 0.0, 0.0]
-)
-LEFT_LEG = slice(JOINT_NAMES.index("l_leg_hpz"), JOINT_NAMES.index("l_leg_akx") + 1)
-RIGHT_LEG = slice(JOINT_NAMES.index("r_leg_hpz"), JOINT_NAMES.index("r_leg_akx") + 1)
-
-#: Everything but the two legs (pelvis, back, torso, head, arms) at the stand pose: mass (kg) and
-#: CoM in the pelvis frame. Computed with MuJoCo from atlas.xml at the stand keyframe; checked by
-#: the tests.
-UPPER_MASS = 138.02824
-UPPER_COM = np.array([-0.00691477, 0.00130678, 0.42486329])
-
-#: Sole centre (the ``*_sole`` site, the middle of the footprint) relative to the ankle point.
-SOLE_CENTRE_X = 0.041
 
 _LEFT, _RIGHT = 1.0, -1.0
 
@@ -189,19 +138,6 @@ def step_request(
     )
 
 
-def measured_start(
-    params: GaitParams, swing, stance_pos, stance_rot, swing_pos, swing_rot
-) -> jax.Array:
-    """Where the swing foot really is, as a ``StepRequest.start`` (3,), from the two feet's world
-    poses (``data.xpos`` / ``data.xmat`` of the foot bodies)."""
-    yaw_stance = jnp.arctan2(stance_rot[1, 0], stance_rot[0, 0])
-    yaw_swing = jnp.arctan2(swing_rot[1, 0], swing_rot[0, 0])
-    xy = _yaw_rot2(-yaw_stance) @ (swing_pos[:2] - stance_pos[:2])
-    home_y = jnp.where(jnp.asarray(swing) == 0, params.stance_width, -params.stance_width)
-    dyaw = jnp.arctan2(jnp.sin(yaw_swing - yaw_stance), jnp.cos(yaw_swing - yaw_stance))
-    return jnp.stack([xy[0], xy[1] - home_y, dyaw])
-
-
 def replan(request: StepRequest, start: jax.Array, keep_end) -> StepRequest:
     """The request re-based on a measured ``start`` (e.g. ``measured_start``).
 
@@ -277,12 +213,13 @@ def smoothstep(s: jax.Array) -> jax.Array:
     return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
 
 
-def _yaw_rot2(yaw: jax.Array) -> jax.Array:
+def yaw_rot2(yaw: jax.Array) -> jax.Array:
+    """The (2, 2) rotation of the plane by ``yaw`` (rad)."""
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     return jnp.stack([jnp.stack([c, -s]), jnp.stack([s, c])])
 
 
-def _stand_geometry():
+def stand_geometry():
     """The stand keyframe's pelvis relative to the mid-point of the ankles, and its CoM.
 
     Returns ``(pelvis_offset (3,), com_offset (2,))``, both in the pelvis (= feet) frame.
@@ -329,7 +266,7 @@ def _double_support_com(foot: jax.Array, com_offset: jax.Array, params: GaitPara
     yaw = foot[2] / 2.0
     mid = foot[:2] / 2.0
     offset = com_offset + jnp.array([params.com_forward, 0.0])
-    return mid + _yaw_rot2(yaw) @ offset, yaw
+    return mid + yaw_rot2(yaw) @ offset, yaw
 
 
 def _plan(params: GaitParams, request: StepRequest, t: jax.Array, com_offset, stand_z) -> _Plan:
@@ -372,7 +309,7 @@ def _plan(params: GaitParams, request: StepRequest, t: jax.Array, com_offset, st
     return _Plan(swing_foot=swing_foot, com_xy=com, pelvis_yaw=pelvis_yaw, pelvis_z=pelvis_z)
 
 
-def _weight_on_stance(params: GaitParams, t: jax.Array) -> jax.Array:
+def weight_on_stance(params: GaitParams, t: jax.Array) -> jax.Array:
     """How far the weight shift has gone: 0 at the start and end, 1 from lift to place."""
     t4 = params.shift + params.lift + params.swing + params.place
     s_shift = smoothstep(t / params.shift)
@@ -436,7 +373,7 @@ def targets_at(
         (hpz, hpx, hpy, kny, aky, akx), e.g. ``level_pelvis``'s.
     """
     t = jnp.asarray(t, jnp.float32)
-    pelvis_offset, com_offset = _stand_geometry()
+    pelvis_offset, com_offset = stand_geometry()
     plan = _plan(params, request, t, com_offset, pelvis_offset[2])
     if com_shift is not None:
         plan = plan._replace(com_xy=plan.com_xy + com_shift)
@@ -454,331 +391,8 @@ def targets_at(
 def planned_com(params: GaitParams, request: StepRequest, t) -> jax.Array:
     """The planned CoM point (2,) at time ``t``, in the stance foot's frame (x forward, y left,
     origin at the stance ankle)."""
-    pelvis_offset, com_offset = _stand_geometry()
+    pelvis_offset, com_offset = stand_geometry()
     return _plan(params, request, jnp.asarray(t, jnp.float32), com_offset, pelvis_offset[2]).com_xy
-
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class BalanceGains:
-    """Gains of the closed-loop corrections (``closed_loop_targets``).
-
-    Attributes:
-      com_kp: CoM position gain of ``balance_shift`` (m of shift per m of error).
-      com_kd: its CoM velocity gain (s).
-      max_shift: clip (m) on each component of that shift.
-      pelvis: gain of ``level_pelvis`` (rad of stance-hip correction per rad of pelvis tilt).
-      vel_filter: time constant (s) of the first-order low-pass filter that ``rollout_footstep``
-        and ``rollout_action`` put on the measured CoM velocity before ``balance_shift`` sees it.
-        It was needed while MJX's box-foot contacts chattered (the feet bounced by up to 1.5 cm at
-        the ``stand`` keyframe under constant targets); with the corner-sphere feet it is kept
-        against the remaining contact noise in the raw velocity.
-    """
-
-    com_kp: float = 2.0
-    com_kd: float = 0.3
-    max_shift: float = 0.08
-    pelvis: float = 1.0
-    vel_filter: float = 0.05
-
-
-class Measurement(NamedTuple):
-    """What the closed-loop step generator reads from the simulator (world frame)."""
-
-    com_pos: jax.Array  # (3,) whole-body CoM
-    com_vel: jax.Array  # (3,)
-    foot_pos: jax.Array  # (2, 3) left, right foot body positions (data.xpos)
-    foot_rot: jax.Array  # (2, 3, 3) their rotations (data.xmat)
-    pelvis_rot: jax.Array  # (3, 3)
-
-
-def com_state(body_mass: jax.Array, data) -> tuple[jax.Array, jax.Array]:
-    """Whole-body CoM position and velocity (each (3,), world frame) of one MJX state.
-
-    The position is MuJoCo's ``subtree_com`` of the world body. The velocity is the mass-weighted
-    mean of the bodies' CoM velocities, from ``cvel`` (MuJoCo's spatial velocities, whose linear
-    part is taken at the CoM of each body's kinematic tree: ``subtree_com`` of the pelvis, body 1).
-
-    Args:
-      body_mass: (nbody,) ``mjx_model.body_mass``.
-      data: an unbatched ``mjx.Data`` after ``mjx.step`` or ``mjx.forward``.
-    """
-    root = data.subtree_com[1]
-    ang, lin = data.cvel[:, :3], data.cvel[:, 3:]
-    vel = lin + jnp.cross(ang, data.xipos - root)
-    return data.subtree_com[0], body_mass @ vel / jnp.sum(body_mass)
-
-
-def measure(body_mass: jax.Array, foot_bodies, pelvis_body, data) -> Measurement:
-    """A ``Measurement`` of one unbatched ``mjx.Data``.
-
-    Args:
-      body_mass: (nbody,) ``mjx_model.body_mass``.
-      foot_bodies: (2,) left and right foot body ids (``Atlas.foot_bodies``).
-      pelvis_body: the pelvis body id.
-      data: the state.
-    """
-    com, vel = com_state(body_mass, data)
-    feet = jnp.asarray(foot_bodies)
-    return Measurement(com, vel, data.xpos[feet], data.xmat[feet], data.xmat[pelvis_body])
-
-
-def balance_shift(
-    gains: BalanceGains, params: GaitParams, request: StepRequest, t, m: Measurement
-) -> jax.Array:
-    """The CoM feedback: a shift of the planned CoM point against the measured CoM error.
-
-    The error is the measured CoM minus the planned one, both in the stance foot's frame (yawed
-    with the foot, origin at its ankle). The shift is ``-(com_kp * error + com_kd * velocity)``,
-    clipped to ``max_shift``; ``targets_at`` takes it as ``com_shift``.
-
-    Why it is needed: the floor is soft (MuJoCo's default contact softness: the loaded stance foot
-    sinks 5-10 mm at its outer edge), and one foot's rolling stiffness on it (about 1700 N m/rad)
-    is below the robot's toppling stiffness m g h (about 1900 N m/rad). Standing on one foot is
-    then statically unstable: open loop, the robot rolls over the stance foot within a second or
-    two however slowly the weight is shifted.
-
-    Args:
-      gains: feedback gains.
-      params: the gait.
-      request: the footstep being executed.
-      t: time into it (s).
-      m: the measurement.
-
-    Returns:
-      (2,) ``com_shift`` in the stance foot's frame.
-    """
-    stance = 1 - request.swing
-    stance_rot = m.foot_rot[stance]
-    r = _yaw_rot2(-jnp.arctan2(stance_rot[1, 0], stance_rot[0, 0]))
-    error = r @ (m.com_pos[:2] - m.foot_pos[stance, :2]) - planned_com(params, request, t)
-    velocity = r @ m.com_vel[:2]
-    # The feedback runs in double support too: turned down there (tried, with the gain ramped by
-    # the weight on the stance foot), the CoM drifted and the second footstep failed.
-    shift = -(gains.com_kp * error + gains.com_kd * velocity)
-    return jnp.clip(shift, -gains.max_shift, gains.max_shift)
-
-
-def level_pelvis(
-    gains: BalanceGains, params: GaitParams, request: StepRequest, t, m: Measurement
-) -> jax.Array:
-    """Stance-hip corrections that turn a tilted pelvis back to level, as ``leg_offset`` (2, 6).
-
-    The hip servos give under the upper body's weight (on one foot the stance hip roll carries
-    some 150 N m, about 0.03 rad at its gain), so the pelvis droops towards the swing foot and,
-    uncorrected, the swing foot landed 3 cm inside its target. Rotating the stance hip by the
-    measured pelvis roll and pitch (``+gains.pelvis`` times each, on hpx and hpy) levels it again.
-    The correction is scaled by the share of the weight shift done, since with both feet down the
-    other leg would fight it.
-    """
-    roll = jnp.arcsin(jnp.clip(m.pelvis_rot[2, 1], -1.0, 1.0))  # left side up is positive
-    pitch = jnp.arcsin(jnp.clip(-m.pelvis_rot[2, 0], -1.0, 1.0))  # nose down is positive
-    weight = _weight_on_stance(params, jnp.asarray(t, jnp.float32))
-    hip = gains.pelvis * weight * jnp.stack([roll, pitch])
-    row = jnp.zeros(6, hip.dtype).at[1:3].set(hip)
-    none = jnp.zeros(6, hip.dtype)
-    stance_is_left = request.swing == 1
-    return jnp.where(stance_is_left, jnp.stack([row, none]), jnp.stack([none, row]))
-
-
-def track_feet(
-    params: GaitParams, base: StepRequest, held: StepRequest, t, dt: float, m: Measurement
-) -> StepRequest:
-    """Re-bases a footstep on the measured feet, twice: as it starts, and at touchdown.
-
-    At the first control step (``t < dt``) the swing foot's start becomes where it really is. A
-    step that ends at the swing foot's home (``start + step == 0``: bringing the feet together)
-    keeps that end; any other keeps its displacement (``replan``). At touchdown (the first control
-    step at or after the end of ``place``) the end becomes where the foot landed, so the shift back
-    does not fight a landing error. In between, the request is held. Re-basing continuously instead
-    lets a foot that slides drag the plan along (tried: the swing foot slid 8 cm during the shift).
-
-    Args:
-      params: the gait.
-      base: the footstep as requested.
-      held: the request returned at the previous control step (anything at the first).
-      t: time into the footstep (s).
-      dt: the control period (s).
-      m: the measurement.
-
-    Returns:
-      The request to use now; feed it back as ``held``.
-    """
-    t = jnp.asarray(t, jnp.float32)
-    swing, stance = base.swing, 1 - base.swing
-    start = measured_start(
-        params, swing, m.foot_pos[stance], m.foot_rot[stance], m.foot_pos[swing], m.foot_rot[swing]
-    )
-    keep_end = jnp.all(jnp.abs(base.start + base.step) < 1e-6)
-    began = replan(base, start, keep_end)
-    landed = held._replace(step=(start - held.start).astype(jnp.float32))
-    t_down = params.shift + params.lift + params.swing + params.place
-    first = t < dt
-    touchdown = (t >= t_down) & (t - dt < t_down)
-
-    def pick(a, b, c):
-        return jnp.where(first, a, jnp.where(touchdown, c, b))
-
-    return jax.tree.map(pick, began, held, landed)
-
-
-def closed_loop_targets(
-    params: GaitParams,
-    gains: BalanceGains,
-    base: StepRequest,
-    held: StepRequest,
-    t,
-    dt: float,
-    m: Measurement,
-) -> tuple[jax.Array, StepRequest]:
-    """The servo targets with all feedback: ``track_feet``, ``balance_shift``, ``level_pelvis``.
-
-    Call once per control step; start with ``held = base`` and feed the returned request back.
-
-    Returns:
-      ``(ctrl (30,), held)``.
-    """
-    request = track_feet(params, base, held, t, dt, m)
-    shift = balance_shift(gains, params, request, t, m)
-    offset = level_pelvis(gains, params, request, t, m)
-    return targets_at(params, request, t, shift, offset), request
-
-
-class FootstepTrace(NamedTuple):
-    """Per physics step of ``rollout_footstep`` and ``rollout_action`` (leading axis: time)."""
-
-    pelvis_pos: jax.Array  # (T, 3)
-    torso_up_z: jax.Array  # (T,) z of the torso's up axis: cos of its tilt
-    foot_pos: jax.Array  # (T, 2, 3)
-    ctrl: jax.Array  # (T, 30) the servo targets applied at each step
-    qpos: jax.Array  # (T, nq) the state after each step (for rendering)
-
-
-def _filtered(gains: BalanceGains, dt: float, m: Measurement, vel: jax.Array):
-    """The measurement with its CoM velocity low-passed (``gains.vel_filter``); returns it and the
-    new filter state."""
-    alpha = dt / (gains.vel_filter + dt)
-    vel = vel + alpha * (m.com_vel - vel)
-    return m._replace(com_vel=vel), vel
-
-
-def rollout_footstep(
-    mjx_model,
-    params: GaitParams,
-    gains: BalanceGains,
-    bodies: tuple[int, int, int, int],
-    data,
-    base: StepRequest,
-    n_steps: int,
-):
-    """One footstep in MJX under ``closed_loop_targets``, one control step per physics step.
-
-    Unbatched and pure (vmap and jit it outside; ``n_steps`` must be static). The control runs at
-    the physics rate because the soft-floor balance needs it fast; its cost is small next to
-    ``mjx.step``.
-
-    Args:
-      mjx_model: the MJX model.
-      params: the gait.
-      gains: the feedback gains.
-      bodies: ``(left foot, right foot, pelvis, torso)`` body ids.
-      data: the start state.
-      base: the footstep.
-      n_steps: physics steps to run (``num_samples(params, dt) - 1`` covers the footstep; more
-        hold its end pose under feedback).
-
-    Returns:
-      ``(data, FootstepTrace)``.
-    """
-    two = jax.tree.map(lambda x: jnp.stack([x, x]), base)
-    return _rollout(
-        mjx_model, params, gains, bodies, data, two, jnp.asarray(False), n_steps, n_steps
-    )
-
-
-def _rollout(mjx_model, params, gains, bodies, data, requests, two_steps, n_steps, n_first):
-    """Runs ``requests[0]`` for ``n_first`` physics steps, then, if ``two_steps``, ``requests[1]``
-    from its own start (time reset, feet re-measured), else ``requests[0]`` on (its end pose
-    held under feedback), to ``n_steps`` in all."""
-    from mujoco import mjx  # here, so that the pure planning code needs no MJX
-
-    dt = float(mjx_model.opt.timestep)
-    left, right, pelvis, torso = bodies
-    feet = jnp.array([left, right])
-    two_steps = jnp.asarray(two_steps)
-
-    def step(carry, i):
-        d, held, vel = carry
-        ctrl, held, vel = control_step(
-            mjx_model.body_mass,
-            params,
-            gains,
-            bodies,
-            requests,
-            two_steps,
-            n_first,
-            dt,
-            d,
-            held,
-            vel,
-            i,
-        )
-        d = mjx.step(mjx_model, d.replace(ctrl=ctrl))
-        trace = FootstepTrace(d.xpos[pelvis], d.xmat[torso, 2, 2], d.xpos[feet], ctrl, d.qpos)
-        return (d, held, vel), trace
-
-    (data, _, _), trace = jax.lax.scan(
-        step, control_start(mjx_model.body_mass, data, requests), jnp.arange(n_steps)
-    )
-    return data, trace
-
-
-def control_start(body_mass, data, requests):
-    """The ``(data, held, vel)`` carry ``control_step`` starts an action's scan with."""
-    return data, jax.tree.map(lambda x: x[0], requests), com_state(body_mass, data)[1]
-
-
-def control_step(
-    body_mass,
-    params,
-    gains,
-    bodies,
-    requests,
-    two_steps,
-    n_first: int,
-    dt: float,
-    data,
-    held,
-    vel,
-    i,
-):
-    """The servo targets at control step ``i`` of an action of two footsteps (``requests``,
-    leading axis 2): the first for ``n_first`` steps, then, if ``two_steps``, the second from its
-    own start (time reset, feet re-measured), else the first on (its end pose held). ``dt`` is
-    the control period; ``held`` and ``vel`` are the carry (``control_start``).
-
-    Returns ``(ctrl, held, vel)``. Shared by ``_rollout`` (at the physics rate) and
-    ``mjxwalk.shaping.through_actions`` (at the command rate)."""
-    left, right, pelvis, _ = bodies
-    second = jnp.asarray(two_steps) & (i >= n_first)
-    base = jax.tree.map(lambda x: jnp.where(second, x[1], x[0]), requests)
-    t = jnp.where(second, i - n_first, i).astype(jnp.float32) * dt
-    m, vel = _filtered(gains, dt, measure(body_mass, jnp.array([left, right]), pelvis, data), vel)
-    ctrl, held = closed_loop_targets(params, gains, base, held, t, dt, m)
-    return ctrl, held, vel
-
-
-def action_steps(params: GaitParams, dt: float) -> int:
-    """Physics steps every high-level action takes (static): two footsteps' worth."""
-    return 2 * int(round(params.duration / dt))
-
-
-def measured_crouch(params: GaitParams, pelvis_z, feet_z) -> jax.Array:
-    """How far (a fraction of ``params.crouch``, clipped to [0, 1]) the pelvis really is below
-    its ``stand`` height above the ankles; the start crouch of a request made from a state."""
-    stand_z = _stand_geometry()[0][2]
-    drop = stand_z - (pelvis_z - jnp.mean(feet_z))
-    return jnp.clip(drop / params.crouch, 0.0, 1.0).astype(jnp.float32)
 
 
 def action_requests(params: GaitParams, action, crouch_start=0.0) -> tuple[StepRequest, jax.Array]:
@@ -797,33 +411,6 @@ def action_requests(params: GaitParams, action, crouch_start=0.0) -> tuple[StepR
     requests = jax.tree.map(lambda a, b: jnp.where(is_turn, b, a), step, turn)
     crouch = requests.crouch.at[0, 0].set(jnp.asarray(crouch_start, jnp.float32))
     return requests._replace(crouch=crouch), is_turn
-
-
-def requests_from(params: GaitParams, bodies, data, action) -> tuple[StepRequest, jax.Array]:
-    """``action_requests`` of ``action`` from the state ``data``: its first footstep starts from
-    the measured crouch (``measured_crouch``)."""
-    left, right, pelvis, _ = bodies
-    feet = jnp.array([left, right])
-    crouch = measured_crouch(params, data.xpos[pelvis, 2], data.xpos[feet, 2])
-    return action_requests(params, action, crouch)
-
-
-def rollout_action(
-    mjx_model, params: GaitParams, gains: BalanceGains, bodies, data, action, n_steps: int
-):
-    """Runs high-level action `action` (traced int32, 0..5, the paper's ids) to completion from
-    `data`. Returns (data, FootstepTrace). Unbatched and pure; vmap/jit outside; n_steps static
-    (= action_steps).
-
-    Actions 0-3 are one footstep (``paper_request``) followed by its end pose held under feedback;
-    4 and 5 are ``turn_requests``' two footsteps, each given half of ``n_steps``. Every footstep
-    is re-based on the measured feet as it starts (``track_feet``), and the first one starts from
-    the measured crouch (``measured_crouch``), so any action may follow any other.
-    """
-    requests, two_steps = requests_from(params, bodies, data, action)
-    return _rollout(
-        mjx_model, params, gains, bodies, data, requests, two_steps, n_steps, n_steps // 2
-    )
 
 
 def num_samples(params: GaitParams, dt: float) -> int:
