@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import yaml
 
-from mjxwalk import evaluate, plots, render
+from mjxwalk import evaluation, plots, render
 
 from .conftest import REPO
 
@@ -400,10 +400,10 @@ def test_trial_frames_keep_the_first_episode_only():
 
 
 def test_eval_steps():
-    assert evaluate.eval_steps(None, 600.0, 0.5) == 1200
-    assert evaluate.eval_steps(3.0, 600.0, 0.5) == 6
-    assert evaluate.eval_steps(3.2, 600.0, 0.5) == 7  # whole command periods, rounded up
-    assert evaluate.eval_steps(900.0, 600.0, 0.5) == 1200  # never past the env's own limit
+    assert evaluation.eval_steps(None, 600.0, 0.5) == 1200
+    assert evaluation.eval_steps(3.0, 600.0, 0.5) == 6
+    assert evaluation.eval_steps(3.2, 600.0, 0.5) == 7  # whole command periods, rounded up
+    assert evaluation.eval_steps(900.0, 600.0, 0.5) == 1200  # never past the env's own limit
 
 
 def _toy_rollout(lengths, max_steps):
@@ -435,7 +435,7 @@ def _toy_rollout(lengths, max_steps):
 
         return jax.lax.while_loop(cond, body, carry)
 
-    return evaluate.Rollout(start=start, advance=advance, result=lambda c: c)
+    return evaluation.Rollout(start=start, advance=advance, result=lambda c: c)
 
 
 @pytest.mark.parametrize(
@@ -454,7 +454,7 @@ def test_segments_end_as_one_loop_and_report_progress(lengths, max_steps, ran, l
     rollout = _toy_rollout(lengths, max_steps)
     key = jax.random.PRNGKey(7)
     logged = []
-    out = evaluate.run_trials(
+    out = evaluation.run_trials(
         rollout, 2.0, key, 0, max_steps, log=lambda line, flush: logged.append(line)
     )
     whole = rollout.advance(2.0, rollout.start(key, 0), max_steps)
@@ -492,24 +492,24 @@ def test_rows_summary_and_table_of_each_ending():
         invalid=np.array([False, False, False, False, True]),
         dangerous=np.array([2, 0, 0, 0, 0], np.int32),
     )
-    rows = evaluate.trial_rows(out, period=0.5)
+    rows = evaluation.trial_rows(out, period=0.5)
     assert [r["dangerous_attempts"] for r in rows] == [2, 0, 0, 0, 0]
     assert [r["end"] for r in rows] == ["fell", "goal", "cut", "time limit", "invalid"]
     assert [r["fall_time_s"] for r in rows] == [1.5, None, None, None, None]
     assert rows[4]["final_distance"] is None  # the env zeroes an invalid step's distance
-    summary = evaluate.summarise(rows)
+    summary = evaluation.summarise(rows)
     assert summary["goal_rate"] == 0.2 and summary["falls"] == 1
     assert summary["actions_before_fall_mean"] == 3
     assert summary["final_distance_mean"] == 4.0
-    table = evaluate.format_table(rows).splitlines()
+    table = evaluation.format_table(rows).splitlines()
     assert re.split(r"\s{2,}", table[0].strip()) == HEADERS
     assert re.split(r"\s{2,}", table[1].strip()) == [
         "0", "no", "2", "yes", "1.50", "3", "4.000", "0.2500", "fell"
     ]  # fmt: skip
     assert re.split(r"\s{2,}", table[5].strip())[6] == "-"
-    no_falls = evaluate.summarise(rows[1:])
+    no_falls = evaluation.summarise(rows[1:])
     assert no_falls["actions_before_fall_mean"] is None
-    assert "mean actions before fall -," in evaluate.format_summary(no_falls)
+    assert "mean actions before fall -," in evaluation.format_summary(no_falls)
 
 
 def test_plot_series_skip_missing_values():

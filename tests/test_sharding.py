@@ -199,11 +199,11 @@ def test_checkpoint_of_four_devices_resumes_on_two_and_one(toy_runs):
 
 
 def test_evaluation_loads_a_four_device_checkpoint(toy_runs):
-    from mjxwalk import evaluate
+    from mjxwalk import evaluation
 
     run = toy_runs["root"] / "a4"
     cfg = config_lib.resolve(config_lib.from_dict(rundir.saved_config(run)), "cpu")
-    policy = evaluate.load_policy(run, cfg, None, env=PointEnv(cfg))
+    policy = evaluation.load_policy(run, cfg, None, env=PointEnv(cfg))
     assert policy.updates == 8
     a1 = _restore(toy_runs["root"] / "a1")
     for x, y in zip(jax.tree.leaves(policy.params), jax.tree.leaves(a1.params), strict=True):

@@ -1,0 +1,51 @@
+"""The evaluation of a trained run, behind ``python -m mjxwalk.evaluate`` (the CLI's flags).
+
+- ``run``: restore a run's config and checkpoint (``load_config``, ``load_policy``) and run one
+  evaluation (``evaluate``).
+- ``rollout``: the trials on the device (``make_rollout``, ``run_trials``, ``eval_steps``).
+- ``report``: the table, summary, JSON and video (``trial_rows``, ``summarise``,
+  ``format_table``, ``format_summary``, ``write_json``, ``open_video``, ``render_trial``).
+
+The public names are re-exported here: ``from mjxwalk import evaluation``.
+"""
+
+from mjxwalk.evaluation.report import (
+    COLUMNS,
+    Video,
+    format_summary,
+    format_table,
+    open_video,
+    render_trial,
+    summarise,
+    trial_rows,
+    write_json,
+)
+from mjxwalk.evaluation.rollout import (
+    PROGRESS_SEGMENTS,
+    Rollout,
+    eval_steps,
+    make_rollout,
+    run_trials,
+)
+from mjxwalk.evaluation.run import Policy, evaluate, load_config, load_policy
+
+__all__ = [
+    "COLUMNS",
+    "PROGRESS_SEGMENTS",
+    "Policy",
+    "Rollout",
+    "Video",
+    "eval_steps",
+    "evaluate",
+    "format_summary",
+    "format_table",
+    "load_config",
+    "load_policy",
+    "make_rollout",
+    "open_video",
+    "render_trial",
+    "run_trials",
+    "summarise",
+    "trial_rows",
+    "write_json",
+]

@@ -1,0 +1,173 @@
+"""One evaluation, as ``python -m mjxwalk.evaluate`` asks for it once its flags are checked.
+
+``load_config`` reads a run's saved config and ``load_policy`` restores one of its checkpoints
+(``Policy``); ``evaluate`` runs the trials (``evaluation.rollout``), prints the table and summary
+and writes what the flags ask for (``evaluation.report``). A missing run folder, no checkpoint,
+a damaged checkpoint or one that does not fit the config is a ``UserError``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import logging
+from pathlib import Path
+
+import jax
+
+from mjxwalk import checkpoint, plots, render, rundir, trainer
+from mjxwalk import config as config_lib
+from mjxwalk.cli import UserError
+from mjxwalk.evaluation import report as report_lib
+from mjxwalk.evaluation import rollout as rollout_lib
+from mjxwalk.jax_setup import enable_compilation_cache
+from mjxwalk.trainer import Trainer
+
+
+def load_config(run_dir: str | Path, backend: str):
+    """The run's saved config, resolved for ``backend``.
+
+    Raises:
+        UserError: The folder is missing or is not a run folder.
+        ConfigError: ``config.yaml`` is not a valid config.
+    """
+    root = Path(run_dir)
+    if not root.is_dir():
+        raise UserError(f"run folder {root} not found")
+    run = rundir.RunDir(root)
+    if not run.config_path.is_file():
+        raise UserError(f"{root} is not a run folder: it has no config.yaml")
+    cfg = config_lib.from_dict(rundir.saved_config(run))
+    return config_lib.resolve(cfg, backend)
+
+
+@dataclasses.dataclass(frozen=True)
+class Policy:
+    """What a checkpoint gives the evaluation: the trainer of the run's config and the learned
+    parameters."""
+
+    trainer: Trainer
+    params: dict
+    step: int
+    updates: int
+
+
+@contextlib.contextmanager
+def _quiet_absl():
+    """Keeps absl's (orbax's) Python-logging warnings off stderr inside the block."""
+    logger = logging.getLogger("absl")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
+    """Restores checkpoint ``step`` (the latest when None) of a run into its config's state.
+
+    Raises:
+        UserError: No checkpoints, no such step, or a checkpoint that cannot be read into the
+            config's state (damaged files, or a config that changed since, e.g. other widths).
+    """
+    run = rundir.RunDir(Path(run_dir))
+    with _quiet_absl():
+        # orbax logs two warnings for every read-only manager, which is what evaluation wants
+        ckpts = checkpoint.Checkpoints(run.checkpoints_dir, read_only=True)
+    with ckpts:
+        steps = ckpts.all_steps()
+        if not steps:
+            raise UserError(f"no checkpoints in {run.checkpoints_dir}")
+        if step is not None and step not in steps:
+            raise UserError(
+                f"checkpoint step {step} not found in {run.checkpoints_dir}"
+                f" (available: {', '.join(map(str, steps))})"
+            )
+        chosen = steps[-1] if step is None else step
+        # Unsharded, on one device: a checkpoint holds whole arrays whatever the device count
+        # it was written with, so any run's restores here.
+        trainer_ = trainer.make_train(cfg, env)
+        abstract = jax.eval_shape(trainer_.init, jax.random.PRNGKey(cfg.seed))
+        # only the parameters and counters: no replay memory to read, and env states that a
+        # changed model (other contact slots, say) would no longer fit
+        with _quiet_absl():  # the partial read opens a second read-only manager
+            state = trainer.restore_policy(ckpts, abstract, chosen)
+    return Policy(trainer=trainer_, params=state.params, step=chosen, updates=int(state.updates))
+
+
+def evaluate(args: argparse.Namespace) -> int:
+    """Runs the evaluation the flags ask for, printing as it goes. Returns the exit code.
+
+    Args:
+        args: ``mjxwalk.evaluate``'s checked flags.
+    """
+    backend = jax.default_backend()
+    cfg = load_config(args.run_dir, backend)
+    if args.safe_mode:
+        cfg = dataclasses.replace(cfg, steps=dataclasses.replace(cfg.steps, safe_mode=True))
+    run = rundir.RunDir(Path(args.run_dir))
+    if args.plots:
+        for path in (run.metrics_path, run.episodes_path):
+            if not path.is_file():
+                raise UserError(f"--plots needs {path}, which is missing")
+    video = report_lib.open_video(cfg, backend) if args.video else None
+    try:
+        return _evaluate(args, cfg, run, video)
+    finally:
+        # a GL context left to the garbage collector at exit makes EGL print tracebacks
+        if video is not None:
+            video.renderer.close()
+
+
+def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None) -> int:
+    enable_compilation_cache()
+    policy = load_policy(run.root, cfg, args.step)
+    env = policy.trainer.env
+    max_steps = rollout_lib.eval_steps(args.max_seconds, env.max_steps * env.period, env.period)
+    every = render.frame_interval(env.substeps, env.dt)
+    print(
+        f"mjxwalk.evaluate: run {run.root}, checkpoint {policy.step} ({policy.updates} updates),"
+        f" phase {cfg.phase}, greedy policy" + (", safe mode" if args.safe_mode else "")
+    )
+    print(
+        f"{args.episodes} trials on {jax.devices()[0].platform}, seed {args.seed}, up to"
+        f" {max_steps * env.period:g} s each ({max_steps} actions of {env.period:g} s)",
+        flush=True,
+    )
+    rollout = rollout_lib.make_rollout(policy.trainer, args.episodes, max_steps, every)
+    # the video trial is an argument, not a constant, so every choice shares one program
+    out = rollout_lib.run_trials(
+        rollout, policy.params, jax.random.PRNGKey(args.seed), args.video_trial, max_steps
+    )
+    rows = report_lib.trial_rows(out, env.period)
+    summary = report_lib.summarise(rows)
+    print(report_lib.format_table(rows))
+    print(report_lib.format_summary(summary), flush=True)
+
+    report = {
+        "run_dir": str(run.root),
+        "checkpoint": policy.step,
+        "updates": policy.updates,
+        "phase": cfg.phase,
+        "seed": args.seed,
+        "episodes": args.episodes,
+        "max_seconds": max_steps * env.period,
+        "period_s": env.period,
+        "safe_mode": bool(args.safe_mode),
+        "trials": rows,
+        "summary": summary,
+        "plots": None,
+        "video": None,
+    }
+    if args.plots:
+        written = plots.write_plots(run.root, args.plots)
+        report["plots"] = [str(p) for p in written]
+        print(f"plots: {', '.join(map(str, written))}")
+    if video is not None:
+        report["video"] = report_lib.render_trial(args, video, out, rows, env, every, policy.step)
+    if args.json:
+        report_lib.write_json(args.json, report)
+        print(f"json: {args.json}")
+    return 0
