@@ -34,7 +34,6 @@ from jax.sharding import PartitionSpec as P
 from mjxwalk import chunk_metrics, parallel
 from mjxwalk.agent import anneal, explore, loss, replay, spaces
 from mjxwalk.agent.network import QNetwork
-from mjxwalk.checkpoint import restore_policy  # noqa: F401  (evaluate.py's name for it)
 from mjxwalk.config import Config, derive, gait_params
 from mjxwalk.env import actions, observe
 from mjxwalk.env.base import Env, TransitionCore
@@ -499,6 +498,5 @@ __all__ = [
     "Transition",
     "add_u64",
     "make_train",
-    "restore_policy",
     "u64_value",
 ]

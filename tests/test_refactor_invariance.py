@@ -19,7 +19,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from mjxwalk import evaluate
+from mjxwalk import evaluation
 
 from .conftest import REPO, train_cli
 
@@ -54,8 +54,8 @@ def params_sha256(params) -> str:
 
 def restored(run_dir: Path) -> evaluate.Policy:
     """The latest checkpoint of a run, restored the way ``mjxwalk.evaluate`` restores it."""
-    cfg = evaluate.load_config(run_dir, jax.default_backend())
-    return evaluate.load_policy(run_dir, cfg, None)
+    cfg = evaluation.load_config(run_dir, jax.default_backend())
+    return evaluation.load_policy(run_dir, cfg, None)
 
 
 def train(run_dir: Path) -> None:
