@@ -38,7 +38,8 @@ import argparse
 import math
 from collections.abc import Sequence
 
-from mjxwalk.cli import UserError, run_main
+from mjxwalk.cli import run_main
+from mjxwalk.errors import UserError
 
 DEFAULT_EPISODES = 10
 DEFAULT_SEED = 0

@@ -52,7 +52,7 @@ def params_sha256(params) -> str:
     return digest.hexdigest()
 
 
-def restored(run_dir: Path) -> evaluate.Policy:
+def restored(run_dir: Path) -> evaluation.Policy:
     """The latest checkpoint of a run, restored the way ``mjxwalk.evaluate`` restores it."""
     cfg = evaluation.load_config(run_dir, jax.default_backend())
     return evaluation.load_policy(run_dir, cfg, None)
