@@ -4,6 +4,9 @@
 #   bash benchmarks/device_session.sh train   # Figure 14 pair + high level, side by side
 #   bash benchmarks/device_session.sh bench   # updates_per_second + sharding_overhead
 #   bash benchmarks/device_session.sh resume  # more high-level updates on a warm machine
+#   bash benchmarks/device_session.sh walk    # configs/low_level_walk.yaml for TRAIN_S s (resumed
+#                                             # from the tar WALK_TGZ names, if any), then 100
+#                                             # trials at 5 m; the run comes back as a tar
 #   bash benchmarks/device_session.sh one     # when one call is all there is: bench at 4,096
 #                                             # envs (BENCH_S 230 s), then the Figure 14 pair
 #                                             # alone (TRAIN_S 260 s; HIGH=1 adds the high level)
@@ -15,7 +18,7 @@
 # the GPU spends no time recording them. Everything that must come back is written under $OUT;
 # run folders come back as one tar each, without the replay memory or the env states.
 set -u
-stage=${1:?usage: device_session.sh train|bench|resume}
+stage=${1:?usage: device_session.sh train|bench|resume|walk|one}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 py=${PYTHON:-python3}  # PYTHON and SKIP_INSTALL=1 let the stages be tried on a CPU first
@@ -73,6 +76,24 @@ train)
     fi
     # shellcheck disable=SC2086
     wait $pids
+    tar_runs
+    ;;
+walk)
+    # The low level that is meant to walk (issue 16): train, then evaluate at 5 m. WALK_TGZ (a
+    # tar this stage wrote before, carried back) resumes that run instead of starting one.
+    if [ -n "${WALK_TGZ:-}" ]; then
+        mkdir -p runs && tar xzf "$WALK_TGZ" -C runs || exit 1
+        start="--resume"
+    else
+        start="--config configs/low_level_walk.yaml"
+    fi
+    # shellcheck disable=SC2086
+    timeout -k 60 -s TERM "${TRAIN_S:-420}" "$py" -m mjxwalk.train $start --run-dir runs/gpu-walk \
+        ${EXTRA:-} > "$OUT/walk_train.log" 2>&1
+    timeout -k 20 "${EVAL_S:-120}" "$py" -m mjxwalk.evaluate --run-dir runs/gpu-walk --episodes 100 \
+        --seed 0 --goal-distance 5 --max-seconds "${EVAL_MAX_S:-30}" \
+        --json "$OUT/walk_eval${TAG:-}.json" > "$OUT/walk_eval${TAG:-}.log" 2>&1
+    tail -n 3 "$OUT/walk_eval${TAG:-}.log"
     tar_runs
     ;;
 resume)

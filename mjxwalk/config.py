@@ -42,7 +42,10 @@ class SimConfig:
             )
 
 
-COMMAND_BASES = ("measured", "target")
+#: What an increase or decrease applies to: the "measured" angle (Sec. 3.6.5), the previous servo
+#: "target", or the "stand" pose (a bounded offset from it: the action picks stand - step, stand or
+#: stand + step for each joint, so the target needs no memory of earlier actions).
+COMMAND_BASES = ("measured", "target", "stand")
 KEEP_TARGETS = ("hold", "measured")
 
 
@@ -80,6 +83,14 @@ class EnvConfig:
     fall_tilt_deg: float = 60.0  # a torso tilted further than this from upright has fallen
     contact_height: float = 0.005  # m, a sole corner at or below this height touches the floor
     contact_force: float = 1.0  # N, a foot with more normal force than this is in contact
+    # m: 0 draws goals on the goal_square (Sec. 4.2); > 0 puts every goal exactly this far from the
+    # start, in a uniformly random direction (``mjxwalk.evaluate --goal-distance``).
+    goal_distance: float = 0.0
+    # Whether reaching the goal is terminal for the learner (no bootstrap, the paper's End
+    # Control). False ends the episode all the same but bootstraps from where the robot stands,
+    # as at a time limit: with a discount near 1 and positive per-step rewards, a terminal goal
+    # is worth less than hovering next to it, so a learner would learn to avoid it.
+    goal_terminal: bool = True
 
     def validate(self, where: str) -> None:
         if self.num_envs != "auto" and (isinstance(self.num_envs, str) or self.num_envs < 1):
@@ -111,6 +122,12 @@ class EnvConfig:
         _check_range(where, "fall_tilt_deg", self.fall_tilt_deg, 1.0, 180.0, " deg")
         _check_range(where, "contact_height", self.contact_height, 0.0, 0.05, " m")
         _check_range(where, "contact_force", self.contact_force, 0.0, 1000.0, " N")
+        _check_range(where, "goal_distance", self.goal_distance, 0.0, 1000.0, " m")
+        if 0 < self.goal_distance <= self.goal_radius:
+            raise ConfigError(
+                f"{where}.goal_distance ({self.goal_distance} m) must exceed goal_radius"
+                f" ({self.goal_radius} m), or be 0 for goals on the square"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,6 +154,10 @@ class RewardConfig:
     # from 0 at the threshold to 1 at the limit.
     torque_margin: float = 0.2
     scale: float = 0.25  # the scaled reward spans [-scale, +scale]
+    # Beyond the paper: pays the speed towards the goal at every control step, in [-progress,
+    # progress], full at ``progress_speed`` m/s. 0 (the paper) leaves the term out altogether.
+    progress: float = 0.0
+    progress_speed: float = 0.5  # m/s towards the goal that earns the whole progress weight
 
     #: The fields holding each term's best value (the time term's is its start value).
     TERM_MAXIMA = (
@@ -150,12 +171,19 @@ class RewardConfig:
     )
 
     @property
+    def term_maxima(self) -> tuple[str, ...]:
+        """The fields of the terms this config uses: the paper's, and ``progress`` when its
+        weight is positive."""
+        return (*self.TERM_MAXIMA, "progress") if self.progress > 0 else self.TERM_MAXIMA
+
+    @property
     def max_total(self) -> float:
-        return sum(getattr(self, name) for name in self.TERM_MAXIMA)
+        return sum(getattr(self, name) for name in self.term_maxima)
 
     def validate(self, where: str) -> None:
-        for name in self.TERM_MAXIMA:
+        for name in (*self.TERM_MAXIMA, "progress"):
             _check_range(where, name, getattr(self, name), 0.0, 1e4)
+        _check_range(where, "progress_speed", self.progress_speed, 1e-3, 10.0, " m/s")
         _check_range(where, "time_rate", self.time_rate, 0.0, 1e3)
         _check_range(where, "angle_margin", self.angle_margin, 1e-3, 0.5)
         _check_range(where, "torque_margin", self.torque_margin, 1e-3, 1.0)
@@ -167,6 +195,10 @@ class RewardConfig:
 ACTIVATIONS = ("relu", "tanh", "elu", "gelu", "swish")
 OPTIMIZERS = ("sgd", "adam")
 UPDATE_MODES = ("replay", "paper")
+#: How the low level scores actions: the paper's Q(s, a) network with its "greedy" joint-by-joint
+#: builder (Sec. 3.6.3), or a "factorised" one whose Q is the mean of per-joint utilities, so the
+#: per-joint argmax is the exact argmax over all 3 ** 15 actions (DecQN).
+VALUE_KINDS = ("greedy", "factorised")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -187,6 +219,14 @@ class AgentConfig:
     # A separate target network for Q(s', .) in the TD target, refreshed every this many updates;
     # 0 means none: the target uses the current parameters, as the paper does.
     target_refresh: int = 0
+    # Beyond the paper (each off by default):
+    value: str = "greedy"  # one of VALUE_KINDS
+    layer_norm: bool = False  # LayerNorm before every hidden activation
+    # Double Q-learning: the online parameters choose the next action, the target ones score it.
+    double_q: bool = False
+    # n-step returns: sum n discounted rewards, then bootstrap with gamma ** n (cut at an episode's
+    # end). 1 is the one-step target of Eq. 6.
+    n_step: int = 1
 
     def validate(self, where: str) -> None:
         if not self.hidden or any(h < 1 for h in self.hidden):
@@ -208,6 +248,12 @@ class AgentConfig:
             raise ConfigError(f"{where}.acting_refresh must be >= 1, got {self.acting_refresh}")
         if self.target_refresh < 0:
             raise ConfigError(f"{where}.target_refresh must be >= 0, got {self.target_refresh}")
+        if self.value not in VALUE_KINDS:
+            raise ConfigError(
+                f"{where}.value must be one of {list(VALUE_KINDS)}, got {self.value!r}"
+            )
+        if not 1 <= self.n_step <= 64:
+            raise ConfigError(f"{where}.n_step must be in [1, 64], got {self.n_step}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -397,6 +443,13 @@ class Config:
             value = getattr(self, field.name)
             if dataclasses.is_dataclass(value):
                 value.validate(f"{where}.{field.name}")
+        if self.agent.value == "factorised" and self.phase != "low_level":
+            raise ConfigError(
+                f"{where}.agent.value: factorised is for the low level's per-joint actions"
+                f" (phase is {self.phase})"
+            )
+        if self.agent.n_step > 1 and self.train.mode != "replay":
+            raise ConfigError(f"{where}.agent.n_step > 1 needs train.mode: replay")
         if self.shaping.enabled and self.phase != "low_level":
             raise ConfigError(
                 f"{where}.shaping.enabled is for the low level only (phase is {self.phase})"

@@ -102,6 +102,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         type=_positive_float,
         help="cap on each trial's simulated time (default: the config's env.episode_seconds)",
     )
+    parser.add_argument(
+        "--goal-distance",
+        type=_positive_float,
+        metavar="D",
+        help="put every trial's goal exactly D m from its start, in a uniformly random direction"
+        " (default: the config's goals, on its env.goal_square)",
+    )
     parser.add_argument("--json", metavar="FILE", help="write the table and summary as JSON")
     parser.add_argument("--plots", metavar="DIR", help="write training-curve PNGs into DIR")
     parser.add_argument(
@@ -420,6 +427,7 @@ def trial_rows(out: dict, period: float) -> list[dict]:
                 "fell": fell,
                 "fall_time_s": actions * period if fell else None,
                 "actions": actions,
+                "time_s": actions * period,
                 # an invalid step's distance is zeroed by the env: not a measurement
                 "final_distance": None if invalid else _number(out["distance"][i]),
                 "return": _number(out["total_return"][i]),
@@ -453,6 +461,8 @@ def summarise(rows: Sequence[dict]) -> dict:
         "fall_rate": len(falls) / n if n else None,
         "actions_before_fall_mean": _mean([r["actions"] for r in falls]),
         "actions_mean": _mean([r["actions"] for r in rows]),
+        # rows from reports written before time_s existed have none: no mean then
+        "seconds_to_goal_mean": _mean([r.get("time_s") for r in rows if r["reached_goal"]]),
         "return_mean": _mean([r["return"] for r in rows]),
         "final_distance_mean": _mean([r["final_distance"] for r in rows]),
         "dangerous_attempts": sum(r["dangerous_attempts"] for r in rows),
@@ -544,6 +554,8 @@ def evaluate(args: argparse.Namespace) -> int:
     cfg = load_config(args.run_dir, backend)
     if args.safe_mode:
         cfg = dataclasses.replace(cfg, steps=dataclasses.replace(cfg.steps, safe_mode=True))
+    if args.goal_distance is not None:
+        cfg = with_goal_distance(cfg, args.goal_distance)
     run = rundir.RunDir(Path(args.run_dir))
     if args.plots:
         for path in (run.metrics_path, run.episodes_path):
@@ -556,6 +568,20 @@ def evaluate(args: argparse.Namespace) -> int:
         # a GL context left to the garbage collector at exit makes EGL print tracebacks
         if video is not None:
             video.renderer.close()
+
+
+def with_goal_distance(cfg, distance: float):
+    """``cfg`` with every goal ``distance`` m from the start (``--goal-distance``).
+
+    Raises:
+        UserError: ``distance`` is not beyond the run's goal radius.
+    """
+    if distance <= cfg.env.goal_radius:
+        raise UserError(
+            f"--goal-distance {distance:g} m must exceed the run's goal radius"
+            f" ({cfg.env.goal_radius:g} m)"
+        )
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, goal_distance=distance))
 
 
 def _evaluate(args: argparse.Namespace, cfg, run, video: _Video | None) -> int:
@@ -575,7 +601,8 @@ def _evaluate(args: argparse.Namespace, cfg, run, video: _Video | None) -> int:
     )
     print(
         f"{args.episodes} trials on {jax.devices()[0].platform}, seed {args.seed}, up to"
-        f" {max_steps * env.period:g} s each ({max_steps} actions of {env.period:g} s)",
+        f" {max_steps * env.period:g} s each ({max_steps} actions of {env.period:g} s)"
+        + (f", goals {cfg.env.goal_distance:g} m away" if cfg.env.goal_distance > 0 else ""),
         flush=True,
     )
     rollout = make_rollout(policy.trainer, args.episodes, max_steps, every)
@@ -598,6 +625,7 @@ def _evaluate(args: argparse.Namespace, cfg, run, video: _Video | None) -> int:
         "max_seconds": max_steps * env.period,
         "period_s": env.period,
         "safe_mode": bool(args.safe_mode),
+        "goal_distance": cfg.env.goal_distance or None,
         "trials": rows,
         "summary": summary,
         "plots": None,

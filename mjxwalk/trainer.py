@@ -32,7 +32,7 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from mjxwalk import parallel
-from mjxwalk.agent import anneal, explore, loss, replay, select
+from mjxwalk.agent import anneal, explore, factorised, loss, nstep, replay, select
 from mjxwalk.agent.network import QNetwork
 from mjxwalk.config import Config
 from mjxwalk.env import actions, macro, observe
@@ -47,6 +47,9 @@ class Transition:
     next_obs: jax.Array  # (D,) the state reached, before any auto-reset
     terminal: jax.Array  # () bool: no bootstrap (fell or reached the goal)
     shaped: jax.Array  # () bool: the action came from a shaping demonstration (Sec. 3.6.4)
+    # () float32, the bootstrap factor of an n-step transition (``agent.n_step`` > 1; it then
+    # replaces gamma * (1 - terminal)); None for the one-step transitions of Eq. 6
+    discount: jax.Array | None = None
 
 
 class Acted(NamedTuple):
@@ -75,6 +78,8 @@ class TrainState:
     episodes: jax.Array  # uint32 (2,): finished episodes, as a 64-bit count
     skipped_updates: jax.Array  # int32: updates dropped for a non-finite loss or gradient
     coverage: jax.Array  # uint8 (3**15,) at the low level: 1 for each action taken at least once
+    # every env's last agent.n_step transitions (mjxwalk.agent.nstep); None for one-step returns
+    window: nstep.Window | None = None
 
 
 def make_transition(
@@ -138,6 +143,9 @@ LOW_LEVEL_ACTIONS = ActionSpace(
     values=actions.decode,
     index=base3_index,
 )
+
+#: The same actions scored by a factorised network (``agent.value: factorised``): exact argmax.
+FACTORISED_ACTIONS = dataclasses.replace(LOW_LEVEL_ACTIONS, greedy=factorised.greedy_from_params)
 
 
 def _best_step_action(module, params, obs, key, allowed=None):
@@ -227,9 +235,18 @@ class Trainer:
             parallel.check_divisible(cfg, mesh.size)
         self.env = env if env is not None else make_env(cfg)
         low = cfg.phase == "low_level"
-        self.space = LOW_LEVEL_ACTIONS if low else STEP_ACTIONS
+        a = cfg.agent
+        if a.value == "factorised":
+            self.space = FACTORISED_ACTIONS
+            self.network = factorised.FactorisedQNetwork(
+                hidden=tuple(a.hidden), activation=a.activation, layer_norm=a.layer_norm
+            )
+        else:
+            self.space = LOW_LEVEL_ACTIONS if low else STEP_ACTIONS
+            self.network = QNetwork(
+                hidden=tuple(a.hidden), activation=a.activation, layer_norm=a.layer_norm
+            )
         self.num_envs = int(cfg.env.num_envs)
-        self.network = QNetwork(hidden=tuple(cfg.agent.hidden), activation=cfg.agent.activation)
         self.obs_scale = jnp.asarray(self.env.observation_scale())
         self.metric_names = tuple(self.env.reward_metrics)
         self.safe_mode = cfg.steps.safe_mode
@@ -284,9 +301,12 @@ class Trainer:
         shardings = jax.tree.map(lambda _: rep, state)
         # train.mode paper keeps a one-slot placeholder memory: replicated
         memory = data if self.cfg.train.mode == "replay" else rep
+        # the n-step window's leaves are (n, envs, ...): split on their env axis
+        by_env = NamedSharding(self.mesh, P(None, parallel.AXIS))
         return shardings.replace(
             env=jax.tree.map(lambda _: data, state.env),
             replay=jax.tree.map(lambda _: memory, state.replay),
+            window=jax.tree.map(lambda x: by_env if len(x.shape) > 1 else rep, state.window),
         )
 
     def abstract_state(self, key: jax.Array) -> TrainState:
@@ -348,7 +368,13 @@ class Trainer:
             next_obs=dummy_obs,
             terminal=jnp.bool_(False),
             shaped=jnp.bool_(False),
+            discount=jnp.float32(0) if self.cfg.agent.n_step > 1 else None,
         )
+        window = None
+        if self.cfg.agent.n_step > 1:
+            one_step = example.replace(discount=None)
+            batch = jax.tree.map(lambda x: jnp.zeros((self.num_envs, *x.shape), x.dtype), one_step)
+            window = nstep.init(batch, self.cfg.agent.n_step)
         t = self.cfg.train
         capacity = t.replay_capacity if t.mode == "replay" else 1
         coverage_size = self.space.num_actions if self.space.index is not None else 1
@@ -367,6 +393,7 @@ class Trainer:
             episodes=zero64,
             skipped_updates=jnp.int32(0),
             coverage=jnp.zeros(coverage_size, jnp.uint8),
+            window=window,
         )
 
     # --- learning -----------------------------------------------------------------------------
@@ -435,14 +462,29 @@ class Trainer:
         (unchanged, with ``skipped`` True, when the loss or a gradient is not finite) and the
         loss metrics."""
         a = self.cfg.agent
-        # max over a' of Q(s', a'), approximated by the same greedy builder the agent acts with
-        _, _, q_next = self.greedy(target_params, batch.next_obs, key)
+        if a.double_q:
+            # double Q-learning: the online parameters choose a', the target ones score it
+            _, next_values, _ = self.greedy(params, batch.next_obs, key)
+            q_next = self.q_values(target_params, batch.next_obs, next_values)
+        else:
+            # max over a' of Q(s', a'), by the same greedy builder the agent acts with
+            _, _, q_next = self.greedy(target_params, batch.next_obs, key)
         q_next = jax.lax.stop_gradient(q_next)
         action_values = jax.vmap(self.space.values)(batch.action)
 
         def cost_fn(p):
             q_tm1 = self.q_values(p, batch.obs, action_values)
-            return loss.td_loss(q_tm1, batch.reward, batch.terminal, q_next, a.gamma, p, a.l1, a.l2)
+            return loss.td_loss(
+                q_tm1,
+                batch.reward,
+                batch.terminal,
+                q_next,
+                a.gamma,
+                p,
+                a.l1,
+                a.l2,
+                discount_t=batch.discount,
+            )
 
         (cost, aux), grads = jax.value_and_grad(cost_fn, has_aux=True)(params)
         finite = jnp.isfinite(cost) & jnp.all(
@@ -533,12 +575,18 @@ class Trainer:
         env = self._env_step(ts.env, action, acted.attempted)
         fresh = make_transition(ts.env, action, env, acted.shaped)
         valid = ~env.invalid
-        rb = ts.replay
+        rb, window = ts.replay, ts.window
         if self.cfg.train.mode == "replay":
+            stored, keep = fresh, valid
+            if window is not None:
+                # the n-step transition of each env's step n - 1 iterations ago
+                window = nstep.push(window, fresh, env.terminal | env.truncated, valid)
+                stored, discount, keep = nstep.emit(window, self.cfg.agent.gamma)
+                stored = stored.replace(discount=discount)
             # each device adds its own envs' transitions to its own groups
             spec = P(parallel.AXIS)
-            rb = self._per_shard(replay.add_grouped, (spec, spec, spec), spec)(rb, fresh, valid)
-        ts = ts.replace(env=env, replay=rb, key=key)
+            rb = self._per_shard(replay.add_grouped, (spec, spec, spec), spec)(rb, stored, keep)
+        ts = ts.replace(env=env, replay=rb, key=key, window=window)
         ts, learn = self._learn(ts, fresh, valid, learn_key)
 
         coverage = ts.coverage
@@ -737,7 +785,8 @@ def _lean(state, cfg: Config):
     if not cfg.train.save_replay:
         state = state.replace(replay=None)
     if not cfg.train.save_env_state:
-        state = state.replace(env=None)
+        # the n-step window holds the envs' last steps: it goes with them
+        state = state.replace(env=None, window=None)
     return state
 
 
@@ -776,7 +825,7 @@ def restore_state(
     if not cfg.train.save_replay:
         restored = restored.replace(replay=fresh.replay)
     if not cfg.train.save_env_state:
-        restored = restored.replace(env=fresh.env)
+        restored = restored.replace(env=fresh.env, window=fresh.window)
     return restored
 
 
@@ -784,7 +833,7 @@ def restore_policy(ckpts, abstract: TrainState, step=None) -> TrainState:
     """The parameters and counters of checkpoint ``step`` (the latest when None), read without
     the replay memory and the env states (None in the result): what evaluation needs, and
     readable after a model change that alters the env state's layout."""
-    lean = _strip_empty(abstract.replace(env=None, replay=None))
+    lean = _strip_empty(abstract.replace(env=None, replay=None, window=None))
     return ckpts.restore(lean, step, partial=True)
 
 

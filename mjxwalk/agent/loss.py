@@ -24,7 +24,11 @@ from mjxwalk.agent.network import kernel_leaves
 
 
 def td_target(
-    r_t: jax.Array, terminal_t: jax.Array, q_t: jax.Array, gamma: float | jax.Array
+    r_t: jax.Array,
+    terminal_t: jax.Array,
+    q_t: jax.Array,
+    gamma: float | jax.Array,
+    discount_t: jax.Array | None = None,
 ) -> jax.Array:
     """The bootstrapped target ``r_t + gamma * (1 - terminal_t) * q_t`` (paper Eq. 1 and 6).
 
@@ -33,6 +37,9 @@ def td_target(
         terminal_t: bool or float of ``r_t``'s shape; True/1 where the next state is terminal.
         q_t: float of ``r_t``'s shape, ``max_a' Q(s_t, a')`` (or the low-level greedy estimate).
         gamma: discount, a scalar.
+        discount_t: optional float of ``r_t``'s shape, the whole bootstrap factor of each row
+            (an n-step return's ``gamma ** m``, 0 after a terminal state); when given, it
+            replaces ``gamma * (1 - terminal_t)``.
 
     Returns:
         Float array of ``r_t``'s shape.
@@ -40,6 +47,9 @@ def td_target(
     chex.assert_equal_shape([r_t, terminal_t, q_t])
     chex.assert_type([r_t, q_t], float)
     chex.assert_rank(gamma, 0)
+    if discount_t is not None:
+        chex.assert_equal_shape([r_t, discount_t])
+        return r_t + discount_t * q_t
     continues = 1.0 - jnp.asarray(terminal_t, r_t.dtype)
     return r_t + gamma * continues * q_t
 
@@ -72,6 +82,7 @@ def td_loss(
     params: chex.ArrayTree,
     l1: float = 0.0,
     l2: float = 0.0,
+    discount_t: jax.Array | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Paper Eq. 5: minibatch mean of the squared TD error, plus the weight penalty.
 
@@ -88,6 +99,7 @@ def td_loss(
         params: the network variables the penalty is taken over.
         l1: L1 coefficient.
         l2: L2 coefficient.
+        discount_t: optional float (B,), each row's bootstrap factor (``td_target``).
 
     Returns:
         ``(cost, aux)``: cost float32 (); aux holds ``td_loss`` (the mean squared error alone),
@@ -95,7 +107,7 @@ def td_loss(
     """
     chex.assert_rank(q_tm1, 1)
     chex.assert_equal_shape([q_tm1, r_t, terminal_t, q_t])
-    target = jax.lax.stop_gradient(td_target(r_t, terminal_t, q_t, gamma))
+    target = jax.lax.stop_gradient(td_target(r_t, terminal_t, q_t, gamma, discount_t))
     td_error = target - q_tm1
     mse = jnp.mean(jnp.square(td_error))
     penalty = l1_l2_penalty(params, l1, l2)

@@ -60,12 +60,14 @@ class QNetwork(nn.Module):
 
     hidden: Sequence[int]
     activation: str = "relu"
+    layer_norm: bool = False  # beyond the paper: LayerNorm before each hidden activation
 
     def setup(self) -> None:
         if len(self.hidden) < 1 or any(int(h) < 1 for h in self.hidden):
             raise ValueError(
                 f"QNetwork.hidden needs at least one positive width, got {tuple(self.hidden)}"
             )
+        self.norms = [nn.LayerNorm() for _ in self.hidden] if self.layer_norm else None
         # Validated here, not at call time, so a bad name fails at init with the name in it.
         self._act = activation_fn(self.activation)
         width0 = int(self.hidden[0])
@@ -88,10 +90,13 @@ class QNetwork(nn.Module):
 
     def trunk(self, pre: jax.Array) -> jax.Array:
         """Everything after the first layer's affine map: pre-activation (..., H0) -> q (...)."""
-        x = self._act(pre)
-        for layer in self.hidden_dense:
-            x = self._act(layer(x))
+        x = self._act(self._norm(0, pre))
+        for i, layer in enumerate(self.hidden_dense, start=1):
+            x = self._act(self._norm(i, layer(x)))
         return jnp.squeeze(self.out_dense(x), axis=-1)
+
+    def _norm(self, i: int, x: jax.Array) -> jax.Array:
+        return x if self.norms is None else self.norms[i](x)
 
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
         """Q(obs, action) -> shape () for unbatched inputs."""

@@ -31,9 +31,13 @@ class Outcome(NamedTuple):
     done: jax.Array
 
 
-def outcome(data, obs, features, goal_radius: float, steps, max_steps: int) -> Outcome:
+def outcome(
+    data, obs, features, goal_radius: float, steps, max_steps: int, goal_terminal: bool = True
+) -> Outcome:
     """The end flags of a step that reached ``data`` / ``obs`` (with ``observe.Features``
-    ``features``) after ``steps`` actions of at most ``max_steps``."""
+    ``features``) after ``steps`` actions of at most ``max_steps``. With ``goal_terminal``
+    false, reaching the goal ends the episode as ``truncated`` (the learner bootstraps) rather
+    than ``terminal``; ``reached`` says so either way."""
     fallen, goal_distance = features.fallen, features.goal_distance
     finite = (
         jnp.all(jnp.isfinite(data.qpos))
@@ -42,8 +46,8 @@ def outcome(data, obs, features, goal_radius: float, steps, max_steps: int) -> O
     )
     fell = fallen & finite
     reached = (goal_distance <= goal_radius) & finite & ~fell
-    terminal = fell | reached
-    truncated = (steps >= max_steps) & ~terminal & finite
+    terminal = fell | reached if goal_terminal else fell
+    truncated = ((steps >= max_steps) | reached) & ~terminal & finite
     invalid = ~finite
     return Outcome(
         finite, fell, reached, terminal, truncated, invalid, terminal | truncated | invalid

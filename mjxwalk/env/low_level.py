@@ -131,7 +131,10 @@ class LowLevelEnv:
         self.period = self.substeps * self.dt
         self.max_steps = math.ceil(env.episode_seconds / self.period - 1e-9)
         self.observation_size = observe.low_level_size(env.history)
-        self.reward_metrics = (*(f"reward/{k}" for k in reward.TERMS), "reward/fall")
+        self.reward_metrics = (
+            *(f"reward/{k}" for k in reward.term_names(config.reward)),
+            "reward/fall",
+        )
         ctrl = np.zeros(mj_model.nu, np.float32)
         ctrl[atlas.actuator_ids] = atlas.stand_ctrl
         self.tables = Tables(
@@ -163,8 +166,13 @@ class LowLevelEnv:
 
     def sample_goal(self, key: jax.Array, start_xy: jax.Array) -> jax.Array:
         """A goal uniform on the ``goal_square`` centred on ``start_xy``, at least
-        ``goal_min_distance`` from it (Sec. 4.2), by rejection."""
+        ``goal_min_distance`` from it (Sec. 4.2), by rejection; or, with ``goal_distance`` > 0,
+        exactly that far from it in a uniformly random direction."""
         env = self.config.env
+        if env.goal_distance > 0:
+            heading = jax.random.uniform(key, (), minval=-jnp.pi, maxval=jnp.pi)
+            offset = env.goal_distance * jnp.stack([jnp.cos(heading), jnp.sin(heading)])
+            return start_xy + offset
         half = env.goal_square / 2
 
         def draw(carry):
@@ -184,21 +192,30 @@ class LowLevelEnv:
         A joint told to increase or decrease gets its measured angle (or, with
         ``command_base: target``, its previous target) plus or minus ``step_fraction`` of its
         range, clipped to the range. A kept joint holds its previous target (or, with
-        ``keep_target: measured``, takes its measured angle). The neck and arms hold the stand
-        pose.
+        ``keep_target: measured``, takes its measured angle). With ``command_base: stand`` the
+        target is the stand pose plus the direction times ``step_fraction`` of the range: a
+        bounded offset that needs no memory of earlier actions, so keep means the stand angle.
+        The neck and arms hold the stand pose.
         """
         env, t = self.config.env, self.tables
-        measured = data.qpos[t.walking_qpos_adr]
-        previous = data.ctrl[t.walking_actuators]
-        base = measured if env.command_base == "measured" else previous
         span = t.walking_range[:, 1] - t.walking_range[:, 0]
-        moved = jnp.clip(
-            base + directions * (env.step_fraction * span),
-            t.walking_range[:, 0],
-            t.walking_range[:, 1],
-        )
-        kept = previous if env.keep_target == "hold" else measured
-        target = jnp.where(directions != 0, moved, kept)
+        if env.command_base == "stand":
+            target = jnp.clip(
+                t.stand_ctrl[t.walking_actuators] + directions * (env.step_fraction * span),
+                t.walking_range[:, 0],
+                t.walking_range[:, 1],
+            )
+        else:
+            measured = data.qpos[t.walking_qpos_adr]
+            previous = data.ctrl[t.walking_actuators]
+            base = measured if env.command_base == "measured" else previous
+            moved = jnp.clip(
+                base + directions * (env.step_fraction * span),
+                t.walking_range[:, 0],
+                t.walking_range[:, 1],
+            )
+            kept = previous if env.keep_target == "hold" else measured
+            target = jnp.where(directions != 0, moved, kept)
         ctrl = data.ctrl.at[t.walking_actuators].set(target)
         return ctrl.at[t.held_actuators].set(t.stand_ctrl[t.held_actuators])
 
@@ -234,7 +251,7 @@ class LowLevelEnv:
         # makes everything the observation reads belong to the final qpos and qvel.
         return mjx.forward(self.mjx_model, data), trace
 
-    def _rewards(self, features, directions, previous, time_s, start_distance):
+    def _rewards(self, features, directions, previous, time_s, start_distance, prev_distance):
         t = self.tables
         return reward.reward_terms(
             time_s=time_s,
@@ -251,6 +268,8 @@ class LowLevelEnv:
             walking_torques=features.joint_torque[t.walking],
             walking_effort=t.walking_effort,
             cfg=self.config.reward,
+            previous_distance=prev_distance,
+            period=self.period,
         )
 
     def observation_scale(self) -> np.ndarray:
@@ -309,7 +328,7 @@ class LowLevelEnv:
         obs = observe.low_level_observation(features, history)
         zero_f, zero_i, false = jnp.float32(0), jnp.int32(0), jnp.bool_(False)
         zero_dirs = jnp.zeros(actions.NUM_JOINTS, jnp.float32)
-        terms = {f"reward/{k}": zero_f for k in reward.TERMS}
+        terms = {f"reward/{k}": zero_f for k in reward.term_names(self.config.reward)}
         return EnvState(
             data=data,
             obs=obs,
@@ -399,10 +418,20 @@ class LowLevelEnv:
         features = self.measure(data, state.goal)
         history = jnp.concatenate([directions[None], state.history[:-1]], axis=0)
         obs = observe.low_level_observation(features, history)
-        end = episode.outcome(data, obs, features, env.goal_radius, steps, self.max_steps)
+        end = episode.outcome(
+            data, obs, features, env.goal_radius, steps, self.max_steps, env.goal_terminal
+        )
         finite, fell, reached = end.finite, end.fell, end.reached
+        # the distance before the step, from the state it began in (after an auto-reset that is
+        # the new episode's start; info still describes the episode that ended)
+        prev_distance = jnp.linalg.norm(state.goal - state.data.xpos[self.atlas.pelvis_body, :2])
         terms = self._rewards(
-            features, directions, state.prev_directions, time_s, state.start_distance
+            features,
+            directions,
+            state.prev_directions,
+            time_s,
+            state.start_distance,
+            prev_distance,
         )
         rew = jnp.where(finite, reward.scaled_total(terms, fell, cfg), 0.0)
         episode_return = state.episode_return + rew

@@ -26,6 +26,12 @@ from mjxwalk.env import geometry
 TERMS = tuple(name.removesuffix("_start") for name in RewardConfig.TERM_MAXIMA)
 
 
+def term_names(cfg: RewardConfig) -> tuple[str, ...]:
+    """The terms a config uses, in logging order: ``TERMS``, then ``progress`` when its weight is
+    positive (beyond the paper)."""
+    return tuple(name.removesuffix("_start") for name in cfg.term_maxima)
+
+
 def time_reward(time_s: jax.Array, cfg: RewardConfig) -> jax.Array:
     """Eq. 10: ``60 - 0.1 t``, t in seconds of episode time; in [0, 60]."""
     return jnp.clip(cfg.time_start - cfg.time_rate * time_s, 0.0, cfg.time_start)
@@ -41,6 +47,19 @@ def angle_reward(angle: jax.Array, cfg: RewardConfig) -> jax.Array:
     """Eq. 12 on |theta|, theta in (-pi, pi]: ``15 (2 pi - |theta|) / 2 pi``; in [7.5, 15]."""
     value = cfg.angle * (2 * jnp.pi - jnp.abs(angle)) / (2 * jnp.pi)
     return jnp.clip(value, cfg.angle / 2, cfg.angle)
+
+
+def progress_reward(
+    previous_distance: jax.Array, distance: jax.Array, period: float, cfg: RewardConfig
+) -> jax.Array:
+    """Beyond the paper: the speed towards the goal over the last control step, as a share of
+    ``progress_speed``, times ``progress``; in [-progress, progress].
+
+    Eq. 11 pays where the robot stands, which changes by a few millimetres a step at 50 Hz; this
+    pays each step's approach, so a step towards the goal is worth more than standing still.
+    """
+    speed = (previous_distance - distance) / period
+    return jnp.clip(cfg.progress * speed / cfg.progress_speed, -cfg.progress, cfg.progress)
 
 
 def direction_switches(directions: jax.Array, previous: jax.Array) -> jax.Array:
@@ -64,7 +83,9 @@ def stability_reward(
     (W. R. Franklin's PNPoly), else 0. With fewer than three contacting corners there is no
     polygon, so the robot is not statically stable."""
     inside = geometry.pnpoly(com_xy, support_xy, support_mask)
-    return jnp.where(inside, cfg.stability, 0.0)
+    # float32, not a weak type: the env state that carries it must keep one type from reset to
+    # step, or every jitted chunk compiles a second time for the state its first call returns
+    return jnp.where(inside, jnp.float32(cfg.stability), jnp.float32(0.0))
 
 
 def threshold_excess(
@@ -123,9 +144,14 @@ def reward_terms(
     walking_torques: jax.Array,
     walking_effort: jax.Array,
     cfg: RewardConfig,
+    previous_distance: jax.Array | None = None,
+    period: float | None = None,
 ) -> dict[str, jax.Array]:
-    """Every term of the low-level reward, unscaled, keyed by ``TERMS``."""
-    return {
+    """Every term of the low-level reward, unscaled, keyed by ``term_names(cfg)``.
+
+    ``previous_distance`` (m to the goal before the step) and ``period`` (s) feed the progress
+    term, which is there only when ``cfg.progress`` is positive."""
+    terms = {
         "time": time_reward(time_s, cfg),
         "distance": distance_reward(start_distance, distance, cfg),
         "angle": angle_reward(angle, cfg),
@@ -134,11 +160,16 @@ def reward_terms(
         "joint_angle": joint_angle_reward(walking_angles, walking_range, cfg),
         "joint_torque": joint_torque_reward(walking_torques, walking_effort, cfg),
     }
+    if cfg.progress > 0:
+        if previous_distance is None or period is None:
+            raise ValueError("the progress term needs previous_distance and period")
+        terms["progress"] = progress_reward(previous_distance, distance, period, cfg)
+    return terms
 
 
 def total(terms: dict[str, jax.Array], fallen: jax.Array, cfg: RewardConfig) -> jax.Array:
     """The sum of the terms, or ``-max_total`` after a fall (Sec. 3.6.6)."""
-    summed = sum(terms[name] for name in TERMS)
+    summed = sum(terms[name] for name in term_names(cfg))
     return jnp.where(fallen, -cfg.max_total, summed)
 
 

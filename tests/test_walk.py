@@ -1,0 +1,296 @@
+"""The walking recipe's ingredients (configs/low_level_walk.yaml, issue 16) against hand values:
+the factorised value and its exact argmax, n-step returns, the progress term, goals at a fixed
+distance, stand-offset commands, bootstrapping at the goal, and two chunks of training."""
+
+from __future__ import annotations
+
+import itertools
+import types
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjxwalk import config as config_lib
+from mjxwalk import evaluate
+from mjxwalk.agent import factorised, loss, nstep
+from mjxwalk.agent.select import CHOICES
+from mjxwalk.cli import UserError
+from mjxwalk.config import ConfigError, RewardConfig
+from mjxwalk.env import episode, reward
+
+REPO = Path(__file__).resolve().parent.parent
+WALK = REPO / "configs" / "low_level_walk.yaml"
+#: The walk config at a size a CPU test can afford; every ingredient stays on.
+TINY_WALK = (
+    "env.num_envs=4",
+    "agent.hidden=[32, 32]",
+    "train.minibatch=8",
+    "train.min_replay=8",
+    "train.replay_capacity=256",
+    "train.iterations_per_chunk=4",
+    "train.updates_per_iteration=2",
+    "train.episodes_per_chunk=16",
+)
+
+
+# --- the factorised value -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def three_joints():
+    """A factorised network over 3 joints, its parameters, and 6 random states."""
+    net = factorised.FactorisedQNetwork(hidden=(16,), layer_norm=True, num_joints=3)
+    obs = jax.random.normal(jax.random.PRNGKey(1), (6, 5))
+    params = net.init(jax.random.PRNGKey(0), obs[0], jnp.zeros(3))
+    return net, params, obs
+
+
+def exhaustive_best(net, params, obs, allowed=None):
+    """The best of all 27 actions by calling the network on each: (values, q)."""
+    best, best_q = None, -np.inf
+    for combo in itertools.product(range(3), repeat=3):
+        if allowed is not None and not all(allowed[j, c] or c == 0 for j, c in enumerate(combo)):
+            continue
+        values = CHOICES[jnp.asarray(combo)]
+        q = float(net.apply(params, obs, values))
+        if q > best_q:
+            best, best_q = values, q
+    return np.asarray(best), best_q
+
+
+def test_factorised_argmax_equals_the_exhaustive_argmax(three_joints):
+    net, params, obs = three_joints
+    for s in obs:
+        u = net.apply(params, s, method=factorised.FactorisedQNetwork.utilities)
+        values, q = factorised.best_choices(u)
+        want, want_q = exhaustive_best(net, params, s)
+        np.testing.assert_array_equal(np.asarray(values), want)
+        np.testing.assert_allclose(float(q), want_q, rtol=1e-6, atol=1e-7)
+
+
+def test_factorised_argmax_respects_the_safeguard_mask(three_joints):
+    net, params, obs = three_joints
+    allowed = np.array([[True, False, True], [True, True, False], [True, False, False]])
+    for s in obs:
+        u = net.apply(params, s, method=factorised.FactorisedQNetwork.utilities)
+        values, q = factorised.best_choices(u, jnp.asarray(allowed))
+        want, want_q = exhaustive_best(net, params, s, allowed)
+        np.testing.assert_array_equal(np.asarray(values), want)
+        np.testing.assert_allclose(float(q), want_q, rtol=1e-6, atol=1e-7)
+        assert float(values[2]) == 0.0  # joint 2 may only keep
+
+
+def test_factorised_q_is_the_mean_of_the_chosen_utilities(three_joints):
+    net, params, obs = three_joints
+    u = np.asarray(net.apply(params, obs[0], method=factorised.FactorisedQNetwork.utilities))
+    values = jnp.asarray([1.0, 0.0, -1.0])  # increase, keep, decrease
+    want = (u[0, 1] + u[1, 0] + u[2, 2]) / 3
+    np.testing.assert_allclose(float(net.apply(params, obs[0], values)), want, rtol=1e-6)
+
+
+# --- n-step returns -------------------------------------------------------------------------
+
+R = jnp.asarray([1.0, 2.0, 3.0])
+NO = jnp.zeros(3, bool)
+YES = jnp.ones(3, bool)
+
+
+@pytest.mark.parametrize(
+    ("terminal", "ended", "valid", "want"),
+    [
+        # nothing ends: 1 + 0.5 * 2 + 0.25 * 3, bootstrapped with 0.5 ** 3 from step 2
+        (NO, NO, YES, (2.75, 0.125, 2)),
+        # a fall at step 1: 1 + 0.5 * 2 and no bootstrap
+        (NO.at[1].set(True), NO.at[1].set(True), YES, (2.0, 0.0, 1)),
+        # a time limit at step 1: the same return, bootstrapped with 0.5 ** 2 from step 1
+        (NO, NO.at[1].set(True), YES, (2.0, 0.25, 1)),
+        # non-finite physics at step 2: stop before it, bootstrap from step 1
+        (NO, NO, YES.at[2].set(False), (2.0, 0.25, 1)),
+        # a fall at the oldest step itself: its reward alone, no bootstrap
+        (NO.at[0].set(True), NO.at[0].set(True), YES, (1.0, 0.0, 0)),
+        # a later episode's steps never count: the time limit at 0 cuts the return there
+        (NO.at[2].set(True), NO.at[0].set(True).at[2].set(True), YES, (1.0, 0.5, 0)),
+    ],
+)
+def test_n_step_return_by_hand(terminal, ended, valid, want):
+    total, discount, last = nstep.n_step_return(R, terminal, ended, valid, 0.5)
+    assert (float(total), float(discount), int(last)) == pytest.approx(want)
+
+
+def test_window_emits_the_oldest_step_once_full():
+    from mjxwalk.trainer import Transition
+
+    def step(i, reward, terminal=False):
+        # two envs; obs and next_obs carry the step index so the test can see which one is used
+        return Transition(
+            obs=jnp.full((2, 1), float(i)),
+            action=jnp.zeros(2, jnp.uint32),
+            reward=jnp.asarray([reward, 10 * reward]),
+            next_obs=jnp.full((2, 1), float(i + 1)),
+            terminal=jnp.asarray([terminal, False]),
+            shaped=jnp.zeros(2, bool),
+        )
+
+    window = nstep.init(step(0, 0.0), 3)
+    masks = []
+    for i, (r, term) in enumerate([(1.0, False), (2.0, True), (4.0, False)]):
+        window = nstep.push(window, step(i, r, term), jnp.asarray([term, False]), jnp.ones(2, bool))
+        emitted, discount, mask = nstep.emit(window, 0.5)
+        masks.append(np.asarray(mask).tolist())
+    assert masks == [[False, False], [False, False], [True, True]]
+    # env 0 fell at step 1: 1 + 0.5 * 2, no bootstrap, next_obs of step 1; env 1 ran on
+    np.testing.assert_allclose(np.asarray(emitted.reward), [2.0, 10 + 10 + 10])
+    np.testing.assert_allclose(np.asarray(discount), [0.0, 0.125])
+    np.testing.assert_array_equal(np.asarray(emitted.obs)[:, 0], [0.0, 0.0])
+    np.testing.assert_array_equal(np.asarray(emitted.next_obs)[:, 0], [2.0, 3.0])
+    np.testing.assert_array_equal(np.asarray(emitted.terminal), [True, False])
+
+
+def test_td_target_with_a_discount_replaces_gamma_and_terminal():
+    r, q = jnp.asarray([1.0, 1.0]), jnp.asarray([4.0, 4.0])
+    terminal = jnp.asarray([True, False])  # ignored once discounts are given
+    got = loss.td_target(r, terminal, q, 0.9, discount_t=jnp.asarray([0.25, 0.0]))
+    np.testing.assert_allclose(np.asarray(got), [2.0, 1.0])
+    np.testing.assert_allclose(np.asarray(loss.td_target(r, terminal, q, 0.5)), [1.0, 3.0])
+
+
+# --- reward, goals and commands -------------------------------------------------------------
+
+
+def test_progress_term_by_hand():
+    cfg = RewardConfig(progress=150.0, progress_speed=0.5)
+    # 1 cm closer in 20 ms is 0.5 m/s: the whole weight
+    assert float(reward.progress_reward(5.0, 4.99, 0.02, cfg)) == pytest.approx(150.0, rel=1e-4)
+    assert float(reward.progress_reward(5.0, 4.995, 0.02, cfg)) == pytest.approx(75.0, rel=1e-4)
+    assert float(reward.progress_reward(5.0, 4.9, 0.02, cfg)) == 150.0  # clipped
+    assert float(reward.progress_reward(5.0, 5.01, 0.02, cfg)) == pytest.approx(-150.0, rel=1e-4)
+
+
+def test_progress_term_joins_the_total_only_when_weighted():
+    paper, walk = RewardConfig(), RewardConfig(progress=150.0)
+    assert reward.term_names(paper) == reward.TERMS and paper.max_total == 150.0
+    assert reward.term_names(walk) == (*reward.TERMS, "progress") and walk.max_total == 300.0
+    terms = {name: jnp.float32(1.0) for name in reward.term_names(walk)}
+    assert float(reward.total(terms, jnp.bool_(False), walk)) == 8.0
+    assert float(reward.scaled_total(terms, jnp.bool_(True), walk)) == -0.25
+
+
+def test_goal_is_terminal_or_bootstrapped_as_configured():
+    data = types.SimpleNamespace(qpos=jnp.zeros(3), qvel=jnp.zeros(3))
+    at_goal = types.SimpleNamespace(fallen=jnp.bool_(False), goal_distance=jnp.float32(0.3))
+    paper = episode.outcome(data, jnp.zeros(2), at_goal, 0.5, 7, 100)
+    walk = episode.outcome(data, jnp.zeros(2), at_goal, 0.5, 7, 100, goal_terminal=False)
+    assert (bool(paper.terminal), bool(paper.truncated), bool(paper.reached)) == (True, False, True)
+    assert (bool(walk.terminal), bool(walk.truncated), bool(walk.reached)) == (False, True, True)
+    assert bool(walk.done)
+    fallen = at_goal.__class__(fallen=jnp.bool_(True), goal_distance=jnp.float32(3.0))
+    fall = episode.outcome(data, jnp.zeros(2), fallen, 0.5, 7, 100, goal_terminal=False)
+    assert (bool(fall.terminal), bool(fall.truncated)) == (True, False)
+
+
+@pytest.fixture(scope="module")
+def walk_env(mj_model, mjx_model):
+    from mjxwalk.env.low_level import LowLevelEnv
+
+    cfg = config_lib.resolve(config_lib.load(WALK, TINY_WALK), "cpu")
+    return LowLevelEnv(cfg, mj_model, mjx_model)
+
+
+def test_goals_at_a_fixed_distance_in_every_direction(walk_env):
+    env = LowLevelEnv_with_goal_distance(walk_env, 5.0)
+    start = jnp.asarray([0.3, -0.2])
+    goals = jax.jit(jax.vmap(env.sample_goal, in_axes=(0, None)))(
+        jax.random.split(jax.random.PRNGKey(0), 256), start
+    )
+    offsets = np.asarray(goals - start)
+    np.testing.assert_allclose(np.linalg.norm(offsets, axis=1), 5.0, rtol=1e-6)
+    angles = np.arctan2(offsets[:, 1], offsets[:, 0])
+    counts = np.histogram(angles, bins=4, range=(-np.pi, np.pi))[0]
+    assert counts.min() > 40  # every quadrant about a quarter of 256
+
+
+def LowLevelEnv_with_goal_distance(env, distance):  # noqa: N802 (reads as a constructor)
+    from mjxwalk.env.low_level import LowLevelEnv
+
+    cfg = evaluate.with_goal_distance(env.config, distance)
+    return LowLevelEnv(cfg, env.mj_model, env.mjx_model)
+
+
+def test_goal_distance_flag_checks_the_radius(walk_env):
+    cfg = evaluate.with_goal_distance(walk_env.config, 5.0)
+    assert cfg.env.goal_distance == 5.0 and walk_env.config.env.goal_distance == 0.0
+    with pytest.raises(UserError, match="must exceed the run's goal radius"):
+        evaluate.with_goal_distance(walk_env.config, 0.5)
+
+
+def test_stand_offset_commands(walk_env, mjx_model):
+    from mujoco import mjx
+
+    t = walk_env.tables
+    data = mjx.make_data(mjx_model)
+    data = data.replace(ctrl=jnp.asarray(t.stand_ctrl) + 0.3)  # earlier targets do not matter
+    directions = jnp.zeros(15).at[0].set(1.0).at[3].set(-1.0)
+    ctrl = np.asarray(walk_env.command(data, directions))
+    span = t.walking_range[:, 1] - t.walking_range[:, 0]
+    want = np.clip(
+        t.stand_ctrl[t.walking_actuators] + np.asarray(directions) * 0.1 * span,
+        t.walking_range[:, 0],
+        t.walking_range[:, 1],
+    )
+    np.testing.assert_allclose(ctrl[t.walking_actuators], want, rtol=1e-6)
+    np.testing.assert_array_equal(ctrl[t.held_actuators], t.stand_ctrl[t.held_actuators])
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("env.goal_distance=0.4", "must exceed goal_radius"),
+        ("phase=high_level", "factorised is for the low level"),
+        ("train.mode=paper", "n_step > 1 needs train.mode: replay"),
+        ("agent.value=best", "agent.value must be one of"),
+        ("agent.n_step=0", "agent.n_step must be in [1, 64]"),
+    ],
+)
+def test_walk_config_errors(override, message):
+    with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        config_lib.load(WALK, [override])
+
+
+# --- two chunks of training ------------------------------------------------------------------
+
+
+def test_walk_config_trains_two_chunks_on_the_cpu(walk_env):
+    from mjxwalk import trainer as trainer_lib
+
+    cfg = walk_env.config
+    trainer = trainer_lib.make_train(cfg, walk_env)
+    state = trainer.jit_init()(jax.random.PRNGKey(0))
+    before = jax.tree.map(np.asarray, state.params)
+    chunk = trainer.jit_chunk()
+    summaries = []
+    for _ in range(2):
+        state, out = chunk(state)
+        summaries.append(trainer.summarise(out))
+    # 4 envs x 4 iterations a chunk, each env's step stored 2 iterations late (3-step returns)
+    assert int(state.replay.size) == 4 * (8 - 2)
+    # updates start once 8 are stored (chunk 1's last iteration), then every iteration has 2
+    assert [s["chunk_updates"] for s in summaries] == [2, 8]
+    assert int(state.updates) == 10
+    gamma = cfg.agent.gamma
+    rb = state.replay
+    ring = rb.capacity // rb.groups
+    discount = np.asarray(rb.storage.discount)
+    stored = np.concatenate(
+        [discount[g * ring : g * ring + n] for g, n in enumerate(np.asarray(rb.group_size))]
+    )
+    assert stored.size == 24
+    allowed = np.asarray([0.0, gamma, gamma**2, gamma**3], np.float32)
+    assert (np.abs(stored[:, None] - allowed).min(axis=1) < 1e-6).all(), stored
+    assert "reward/progress" in summaries[-1] and np.isfinite(summaries[-1]["loss"])
+    after = jax.tree.map(np.asarray, state.params)
+    changed = jax.tree.map(lambda a, b: not np.array_equal(a, b), before, after)
+    assert all(jax.tree.leaves(changed))
+    assert all(np.isfinite(x).all() for x in jax.tree.leaves(after))
