@@ -7,6 +7,7 @@
 #   bash benchmarks/device_session.sh walk    # configs/low_level_walk.yaml for TRAIN_S s (resumed
 #                                             # from the tar WALK_TGZ names, if any), then 100
 #                                             # trials at 5 m; the run comes back as a tar
+#   bash benchmarks/device_session.sh ablation  # benchmarks/low_level_ablation.py, ROW_S s a row
 #   bash benchmarks/device_session.sh one     # when one call is all there is: bench at 4,096
 #                                             # envs (BENCH_S 230 s), then the Figure 14 pair
 #                                             # alone (TRAIN_S 260 s; HIGH=1 adds the high level)
@@ -18,7 +19,7 @@
 # the GPU spends no time recording them. Everything that must come back is written under $OUT;
 # run folders come back as one tar each, without the replay memory or the env states.
 set -u
-stage=${1:?usage: device_session.sh train|bench|resume|walk|one}
+stage=${1:?usage: device_session.sh train|bench|resume|walk|ablation|one}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 py=${PYTHON:-python3}  # PYTHON and SKIP_INSTALL=1 let the stages be tried on a CPU first
@@ -77,6 +78,12 @@ train)
     # shellcheck disable=SC2086
     wait $pids
     tar_runs
+    ;;
+ablation)
+    # The low-level ablation ladder (issue 16): every row in one process, ROW_S seconds each.
+    timeout -k 20 "${ABLATION_S:-540}" "$py" benchmarks/low_level_ablation.py \
+        --seconds "${ROW_S:-25}" ${ROWS:+--only "$ROWS"} --json "$OUT/low_level_ablation.json" \
+        2>&1 | tee "$OUT/ablation.log"
     ;;
 walk)
     # The low level that is meant to walk (issue 16): train, then evaluate at 5 m. WALK_TGZ (a

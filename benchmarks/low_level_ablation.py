@@ -1,0 +1,315 @@
+"""The low-level ablation (issue 16): the paper's config, then one walking ingredient at a time.
+
+Every variant runs in this one process (one process per GPU: several side by side each ran 4.5x
+slower). Their programs compile side by side in threads, since XLA compiles outside the GIL;
+then each trains for the same wall-clock budget, one after another, and each policy is
+evaluated greedily on the same trials: goals exactly ``--goal-distance`` m away in uniformly
+random directions, from the same start poses (the same seed). Rows are cumulative: row k is row
+k - 1 plus one ingredient, and the last row is configs/low_level_walk.yaml itself.
+
+    python benchmarks/low_level_ablation.py --seconds 40 --json ablation.json        # a GPU
+    python benchmarks/low_level_ablation.py --quick                                  # CPU smoke
+
+Each row reports the training it got in the budget (updates, env steps), how long episodes
+lasted before a fall (in actions and seconds, over the last third of its chunks), and the
+evaluation: goals reached, falls, and mean seconds survived.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import json
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+import mjxwalk  # noqa: E402, F401  (first: it imports mujoco.mjx without the Warp noise)
+
+# isort: split
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjxwalk import config as config_lib  # noqa: E402
+from mjxwalk import evaluate  # noqa: E402
+from mjxwalk import trainer as trainer_lib  # noqa: E402
+from mjxwalk.jax_setup import enable_compilation_cache  # noqa: E402
+
+PAPER = REPO / "configs" / "low_level.yaml"
+WALK = REPO / "configs" / "low_level_walk.yaml"
+
+#: The walk config's keys, grouped by ingredient in the order they are added. A row of the
+#: ladder is the paper's config plus the keys of every ingredient up to it.
+INGREDIENTS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("paper", ()),
+    (
+        "+50 Hz stand offsets",
+        (
+            "env.control_hz",
+            "env.step_fraction",
+            "env.command_base",
+            "env.history",
+            "env.episode_seconds",
+            "env.goal_square",
+            "train.iterations_per_chunk",
+        ),
+    ),
+    ("+progress reward, goal bootstrap", ("reward.progress", "env.goal_terminal")),
+    ("+discount 0.97", ("agent.gamma",)),
+    ("+factorised value", ("agent.value",)),
+    ("+3-step double Q", ("agent.n_step", "agent.double_q", "agent.target_refresh")),
+    (
+        "+LayerNorm, Adam, 512x512",
+        (
+            "agent.layer_norm",
+            "agent.optimizer",
+            "agent.learning_rate",
+            "agent.grad_clip",
+            "agent.hidden",
+        ),
+    ),
+    (
+        "+large batches, 16 updates a step",
+        (
+            "train.minibatch",
+            "train.updates_per_iteration",
+            "train.replay_capacity",
+            "train.min_replay",
+            "agent.acting_refresh",
+        ),
+    ),
+    (
+        "+epsilon 0.5 -> 0.05 (walk config)",
+        ("train.epsilon_start", "train.epsilon_end", "train.epsilon_decay_updates"),
+    ),
+)
+
+
+def _get(raw: dict, dotted: str):
+    node = raw
+    for key in dotted.split("."):
+        node = node[key]
+    return node
+
+
+#: The paper's 2 Hz row runs 5 iterations a chunk, not 50 (26 s of GPU at 4,096 envs): chunks only
+#: group iterations for the host, so learning is the same; the 50 Hz rows set it back.
+PAPER_CHUNK = "train.iterations_per_chunk=5"
+
+
+def ladder(rows: int | None = None) -> list[tuple[str, list[str]]]:
+    """``(name, overrides on the paper's config)`` for each cumulative row."""
+    import yaml
+
+    walk = yaml.safe_load(WALK.read_text())
+    out, keys = [], []
+    for name, added in INGREDIENTS[: rows or len(INGREDIENTS)]:
+        keys = keys + list(added)
+        out.append((name, [PAPER_CHUNK, *(f"{k}={json.dumps(_get(walk, k))}" for k in keys)]))
+    return out
+
+
+def build(name: str, overrides: list[str], extra: list[str], backend: str):
+    cfg = config_lib.resolve(config_lib.load(PAPER, [*overrides, *extra]), backend)
+    trainer = trainer_lib.make_train(cfg)
+    state = trainer.jit_init()(jax.random.PRNGKey(cfg.seed))
+    chunk = trainer.jit_chunk().lower(state).compile()
+    return {"name": name, "cfg": cfg, "trainer": trainer, "state": state, "chunk": chunk}
+
+
+def train(row: dict, seconds: float, log=print) -> dict:
+    """Chunks until ``seconds`` of wall time have passed; the last third's episodes summarised."""
+    trainer, chunk, state = row["trainer"], row["chunk"], row["state"]
+    began, summaries = time.monotonic(), []
+    while time.monotonic() - began < seconds:
+        state, out = chunk(state)
+        jax.block_until_ready(state.updates)
+        summaries.append(trainer.summarise(out))
+    elapsed = time.monotonic() - began
+    late = summaries[len(summaries) - max(1, len(summaries) // 3) :]
+    falls = sum(s["episodes_chunk"] * (s["fall_rate"] or 0.0) for s in late)
+    fall_actions = sum(
+        s["episodes_chunk"] * (s["fall_rate"] or 0.0) * (s["actions_before_fall_mean"] or 0.0)
+        for s in late
+    )
+    episodes = sum(s["episodes_chunk"] for s in late)
+    goals = sum(s["episodes_chunk"] * (s["goal_rate"] or 0.0) for s in late)
+    period = 1.0 / row["cfg"].env.control_hz
+    before_fall = fall_actions / falls if falls else None
+    row["state"] = state
+    result = {
+        "train_seconds": elapsed,
+        "chunks": len(summaries),
+        "updates": int(state.updates),
+        "env_steps": trainer_lib.u64_value(state.env_steps),
+        "late_episodes": int(round(episodes)),
+        "late_goal_rate": goals / episodes if episodes else None,
+        "late_actions_before_fall": before_fall,
+        "late_seconds_before_fall": before_fall * period if before_fall is not None else None,
+    }
+    log(f"  {row['name']}: {result}", flush=True)
+    return result
+
+
+def compile_eval(row: dict, trials: int, seconds: float, distance: float, seed: int) -> dict:
+    """The row's evaluation rollout (``mjxwalk.evaluate``'s) at ``distance`` m, compiled now,
+    so that the rows' evaluations compile side by side too."""
+    cfg = evaluate.with_goal_distance(row["cfg"], distance)
+    trainer = trainer_lib.make_train(cfg)
+    env = trainer.env
+    max_steps = evaluate.eval_steps(seconds, env.max_steps * env.period, env.period)
+    rollout = evaluate.make_rollout(trainer, trials, max_steps, env.substeps)
+    carry = jax.jit(rollout.start)(jax.random.PRNGKey(seed), jnp.int32(0))
+    until = jnp.int32(max_steps)
+    advance = jax.jit(rollout.advance).lower(row["state"].params, carry, until).compile()
+    return {
+        "rollout": rollout,
+        "advance": advance,
+        "carry": carry,
+        "until": until,
+        "period": env.period,
+    }
+
+
+def run_eval(row: dict, ev: dict) -> dict:
+    """The trials to their end in one call; the summary of ``mjxwalk.evaluate``."""
+    carry = ev["advance"](row["state"].params, ev["carry"], ev["until"])
+    out = jax.tree.map(np.asarray, ev["rollout"].result(carry))
+    rows = evaluate.trial_rows(out, ev["period"])
+    summary = evaluate.summarise(rows)
+    summary["seconds_survived_mean"] = float(np.mean([r["time_s"] for r in rows]))
+    return summary
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=40.0, help="training budget per row")
+    parser.add_argument("--rows", type=int, help="only the first ROWS rows of the ladder")
+    parser.add_argument("--only", help="comma-separated row indices to run (default: all)")
+    parser.add_argument("--trials", type=int, default=100, help="evaluation trials per row")
+    parser.add_argument("--eval-seconds", type=float, default=20.0, help="cap on each trial")
+    parser.add_argument("--goal-distance", type=float, default=5.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--set", action="append", default=[], help="added to every row")
+    parser.add_argument("--threads", type=int, default=8, help="programs compiled at once")
+    parser.add_argument("--json", help="write the rows here")
+    parser.add_argument("--quick", action="store_true", help="a tiny CPU smoke run")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.set += [
+            "env.num_envs=4",
+            "agent.hidden=[16, 16]",
+            "train.minibatch=8",
+            "train.min_replay=8",
+            "train.replay_capacity=256",
+            "train.iterations_per_chunk=2",
+            "train.updates_per_iteration=1",
+        ]
+        args.trials, args.eval_seconds, args.seconds = 4, 1.0, 1.0
+    enable_compilation_cache()
+    backend = jax.default_backend()
+    variants = ladder(args.rows)
+    if args.only:
+        keep = {int(i) for i in args.only.split(",")}
+        variants = [v for i, v in enumerate(variants) if i in keep]
+    print(
+        f"{len(variants)} rows on {jax.devices()[0].device_kind}, {args.seconds:g} s each",
+        flush=True,
+    )
+
+    began = time.monotonic()
+    with concurrent.futures.ThreadPoolExecutor(args.threads) as pool:
+        rows = list(pool.map(lambda v: build(*v, args.set, backend), variants))
+        evals = list(
+            pool.map(
+                lambda r: compile_eval(
+                    r, args.trials, args.eval_seconds, args.goal_distance, args.seed
+                ),
+                rows,
+            )
+        )
+    compile_s = time.monotonic() - began
+    print(f"built and compiled {len(rows)} chunks in {compile_s:.0f} s", flush=True)
+
+    results = []
+    for row, ev in zip(rows, evals, strict=True):
+        trained = train(row, args.seconds)
+        t0 = time.monotonic()
+        evaluated = run_eval(row, ev)
+        print(f"  evaluated in {time.monotonic() - t0:.0f} s: {evaluated}", flush=True)
+        results.append(
+            {
+                "row": row["name"],
+                "num_envs": int(row["cfg"].env.num_envs),
+                "control_hz": row["cfg"].env.control_hz,
+                **trained,
+                "eval": evaluated,
+            }
+        )
+        del row["chunk"]  # free its buffers before the next row trains
+        if args.json:  # after every row, so a run cut short keeps the rows it finished
+            write_report(args, backend, compile_s, results)
+    print(format_table(results))
+    return 0
+
+
+def write_report(args, backend: str, compile_s: float, results: list[dict]) -> None:
+    report = {
+        "device": jax.devices()[0].device_kind,
+        "backend": backend,
+        "jax": jax.__version__,
+        "python": platform.python_version(),
+        "commit": _commit(),
+        "seconds_per_row": args.seconds,
+        "compile_seconds": compile_s,
+        "goal_distance": args.goal_distance,
+        "eval_trials": args.trials,
+        "eval_seconds": args.eval_seconds,
+        "extra_overrides": args.set,
+        "rows": results,
+    }
+    Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+
+
+def format_table(results: list[dict]) -> str:
+    def num(v, fmt):
+        return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else fmt.format(v)
+
+    lines = [
+        "| row | updates | env steps | s before fall (train) | goals | falls | s survived |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in results:
+        e = r["eval"]
+        lines.append(
+            f"| {r['row']} | {r['updates']:,} | {r['env_steps']:,} |"
+            f" {num(r['late_seconds_before_fall'], '{:.2f}')} | {e['goals']}/{e['trials']} |"
+            f" {e['falls']} | {num(e['seconds_survived_mean'], '{:.2f}')} |"
+        )
+    return "\n".join(lines)
+
+
+def _commit() -> str | None:
+    import subprocess
+
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        return out.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
