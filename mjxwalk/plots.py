@@ -163,6 +163,21 @@ def plot_training(metrics: Sequence[dict], path: Path) -> Path:
     return path
 
 
+def plot_figure14_chunks(metrics: Sequence[dict], path: Path) -> Path:
+    """Figure 14 from the per-chunk means of ``metrics.jsonl``: actions performed before
+    falling, the mean episode return, and the goal rate, against updates. For runs too large to
+    keep ``episodes.jsonl`` (a GPU run logs hundreds of thousands of episodes)."""
+    panels = (
+        ("actions_before_fall_mean", "Actions performed before falling (chunk mean)"),
+        ("episode_return_mean", "Episode return (chunk mean, scaled)"),
+        ("goal_rate", "Goal rate of the chunk's episodes"),
+    )
+    fig, axes = _new_figure(len(panels))
+    _curves(axes, metrics, panels)
+    fig.savefig(path)
+    return path
+
+
 def reward_terms(metrics: Sequence[dict]) -> list[str]:
     """The ``reward/<term>`` keys the records hold, in first-seen order."""
     seen: dict[str, None] = {}
@@ -205,4 +220,11 @@ def write_plots(run_dir: str | Path, out_dir: str | Path) -> list[Path]:
     ]
 
 
-__all__ = ["reward_terms", "running_mean", "series", "trial_series", "write_plots"]
+__all__ = [
+    "plot_figure14_chunks",
+    "reward_terms",
+    "running_mean",
+    "series",
+    "trial_series",
+    "write_plots",
+]
