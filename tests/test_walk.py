@@ -294,3 +294,17 @@ def test_walk_config_trains_two_chunks_on_the_cpu(walk_env):
     changed = jax.tree.map(lambda a, b: not np.array_equal(a, b), before, after)
     assert all(jax.tree.leaves(changed))
     assert all(np.isfinite(x).all() for x in jax.tree.leaves(after))
+
+
+def test_figure14_from_chunk_means(tmp_path):
+    from mjxwalk import plots
+
+    metrics = [
+        {"update": 10 * i, "actions_before_fall_mean": float(i), "episode_return_mean": 0.5 * i}
+        for i in range(1, 4)
+    ]
+    path = plots.plot_figure14_chunks(metrics, tmp_path / "fig14.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    x, y = plots.series(metrics, "actions_before_fall_mean")
+    np.testing.assert_array_equal(x, [10, 20, 30])
+    np.testing.assert_array_equal(y, [1.0, 2.0, 3.0])
