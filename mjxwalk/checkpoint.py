@@ -240,7 +240,8 @@ def _lean(state, cfg: Config):
     if not cfg.train.save_replay:
         state = state.replace(replay=None)
     if not cfg.train.save_env_state:
-        state = state.replace(env=None)
+        # the n-step window holds the envs' last steps: it goes with them
+        state = state.replace(env=None, window=None)
     return state
 
 
@@ -279,7 +280,7 @@ def restore_state(
     if not cfg.train.save_replay:
         restored = restored.replace(replay=fresh.replay)
     if not cfg.train.save_env_state:
-        restored = restored.replace(env=fresh.env)
+        restored = restored.replace(env=fresh.env, window=fresh.window)
     return restored
 
 
@@ -287,7 +288,7 @@ def restore_policy(ckpts, abstract: TrainState, step=None) -> TrainState:
     """The parameters and counters of checkpoint ``step`` (the latest when None), read without
     the replay memory and the env states (None in the result): what evaluation needs, and
     readable after a model change that alters the env state's layout."""
-    lean = _strip_empty(abstract.replace(env=None, replay=None))
+    lean = _strip_empty(abstract.replace(env=None, replay=None, window=None))
     return ckpts.restore(lean, step, partial=True)
 
 

@@ -97,6 +97,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         type=_positive_float,
         help="cap on each trial's simulated time (default: the config's env.episode_seconds)",
     )
+    parser.add_argument(
+        "--goal-distance",
+        type=_positive_float,
+        metavar="D",
+        help="put every trial's goal exactly D m from its start, in a uniformly random direction"
+        " (default: the config's goals, on its env.goal_square)",
+    )
     parser.add_argument("--json", metavar="FILE", help="write the table and summary as JSON")
     parser.add_argument("--plots", metavar="DIR", help="write training-curve PNGs into DIR")
     parser.add_argument(

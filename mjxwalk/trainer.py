@@ -32,7 +32,7 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from mjxwalk import chunk_metrics, parallel
-from mjxwalk.agent import anneal, explore, loss, replay, spaces
+from mjxwalk.agent import anneal, explore, factorised, loss, nstep, replay, spaces
 from mjxwalk.agent.network import QNetwork
 from mjxwalk.config import Config, derive, gait_params
 from mjxwalk.env import actions, observe
@@ -48,6 +48,9 @@ class Transition:
     next_obs: jax.Array  # (D,) the state reached, before any auto-reset
     terminal: jax.Array  # () bool: no bootstrap (fell or reached the goal)
     shaped: jax.Array  # () bool: the action came from a shaping demonstration (Sec. 3.6.4)
+    # () float32, the bootstrap factor of an n-step transition (``agent.n_step`` > 1; it then
+    # replaces gamma * (1 - terminal)); None for the one-step transitions of Eq. 6
+    discount: jax.Array | None = None
 
 
 class Acted(NamedTuple):
@@ -76,6 +79,8 @@ class TrainState:
     episodes: jax.Array  # uint32 (2,): finished episodes, as a 64-bit count
     skipped_updates: jax.Array  # int32: updates dropped for a non-finite loss or gradient
     coverage: jax.Array  # uint8 (3**15,) at the low level: 1 for each action taken at least once
+    # every env's last agent.n_step transitions (mjxwalk.agent.nstep); None for one-step returns
+    window: nstep.Window | None = None
 
 
 def make_transition(
@@ -129,9 +134,13 @@ class Trainer:
         self.groups = self.plan.replay_groups
         self.env = env if env is not None else make_env(cfg)
         low = cfg.phase == "low_level"
-        self.space = spaces.for_phase(cfg.phase)
+        a = cfg.agent
+        self.space = spaces.for_phase(cfg.phase, a.value)
         self.num_envs = self.plan.num_envs
-        self.network = QNetwork(hidden=tuple(cfg.agent.hidden), activation=cfg.agent.activation)
+        kind = factorised.FactorisedQNetwork if a.value == "factorised" else QNetwork
+        self.network = kind(
+            hidden=tuple(a.hidden), activation=a.activation, layer_norm=a.layer_norm
+        )
         self.obs_scale = jnp.asarray(self.env.observation_scale())
         self.metric_names = tuple(self.env.reward_metrics)
         self.safe_mode = cfg.steps.safe_mode
@@ -187,9 +196,12 @@ class Trainer:
         shardings = jax.tree.map(lambda _: rep, state)
         # train.mode paper keeps a one-slot placeholder memory: replicated
         memory = data if self.cfg.train.mode == "replay" else rep
+        # the n-step window's leaves are (n, envs, ...): split on their env axis
+        by_env = NamedSharding(self.mesh, P(None, parallel.AXIS))
         return shardings.replace(
             env=jax.tree.map(lambda _: data, state.env),
             replay=jax.tree.map(lambda _: memory, state.replay),
+            window=jax.tree.map(lambda x: by_env if len(x.shape) > 1 else rep, state.window),
         )
 
     def abstract_state(self, key: jax.Array) -> TrainState:
@@ -251,7 +263,13 @@ class Trainer:
             next_obs=dummy_obs,
             terminal=jnp.bool_(False),
             shaped=jnp.bool_(False),
+            discount=jnp.float32(0) if self.cfg.agent.n_step > 1 else None,
         )
+        window = None
+        if self.cfg.agent.n_step > 1:
+            one_step = example.replace(discount=None)
+            batch = jax.tree.map(lambda x: jnp.zeros((self.num_envs, *x.shape), x.dtype), one_step)
+            window = nstep.init(batch, self.cfg.agent.n_step)
         t = self.cfg.train
         capacity = t.replay_capacity if t.mode == "replay" else 1
         coverage_size = self.space.num_actions if self.space.index is not None else 1
@@ -270,6 +288,7 @@ class Trainer:
             episodes=zero64,
             skipped_updates=jnp.int32(0),
             coverage=jnp.zeros(coverage_size, jnp.uint8),
+            window=window,
         )
 
     # --- learning -----------------------------------------------------------------------------
@@ -339,13 +358,28 @@ class Trainer:
         loss metrics."""
         a = self.cfg.agent
         # max over a' of Q(s', a'), approximated by the same greedy builder the agent acts with
-        _, _, q_next = self.greedy(target_params, batch.next_obs, key)
+        if a.double_q:
+            # double Q-learning: the online parameters choose a', the target ones score it
+            _, next_values, _ = self.greedy(params, batch.next_obs, key)
+            q_next = self.q_values(target_params, batch.next_obs, next_values)
+        else:
+            _, _, q_next = self.greedy(target_params, batch.next_obs, key)
         q_next = jax.lax.stop_gradient(q_next)
         action_values = jax.vmap(self.space.values)(batch.action)
 
         def cost_fn(p):
             q_tm1 = self.q_values(p, batch.obs, action_values)
-            return loss.td_loss(q_tm1, batch.reward, batch.terminal, q_next, a.gamma, p, a.l1, a.l2)
+            return loss.td_loss(
+                q_tm1,
+                batch.reward,
+                batch.terminal,
+                q_next,
+                a.gamma,
+                p,
+                a.l1,
+                a.l2,
+                discount_t=batch.discount,
+            )
 
         (cost, aux), grads = jax.value_and_grad(cost_fn, has_aux=True)(params)
         finite = jnp.isfinite(cost) & jnp.all(
@@ -436,12 +470,18 @@ class Trainer:
         env = self._env_step(ts.env, action, acted.attempted)
         fresh = make_transition(ts.env, action, env, acted.shaped)
         valid = ~env.invalid
-        rb = ts.replay
+        rb, window = ts.replay, ts.window
         if self.cfg.train.mode == "replay":
+            stored, keep = fresh, valid
+            if window is not None:
+                # the n-step transition of each env's step n - 1 iterations ago
+                window = nstep.push(window, fresh, env.terminal | env.truncated, valid)
+                stored, discount, keep = nstep.emit(window, self.cfg.agent.gamma)
+                stored = stored.replace(discount=discount)
             # each device adds its own envs' transitions to its own groups
             spec = P(parallel.AXIS)
-            rb = self._per_shard(replay.add_grouped, (spec, spec, spec), spec)(rb, fresh, valid)
-        ts = ts.replace(env=env, replay=rb, key=key)
+            rb = self._per_shard(replay.add_grouped, (spec, spec, spec), spec)(rb, stored, keep)
+        ts = ts.replace(env=env, replay=rb, key=key, window=window)
         ts, learn = self._learn(ts, fresh, valid, learn_key)
 
         coverage = ts.coverage

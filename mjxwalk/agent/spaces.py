@@ -1,8 +1,10 @@
 """The action spaces the trainer acts and learns in: what it needs to know of a phase's actions.
 
 ``LOW_LEVEL_ACTIONS``: the 3 ** 15 per-joint codes of ``mjxwalk.env.actions`` (Sec. 3.6.1), chosen
-by the greedy per-joint builder (Sec. 3.6.3). ``STEP_ACTIONS``: the six whole-step ids of
-``mjxwalk.env.macro`` (Sec. 3.4.1), scored exactly. ``for_phase`` picks a config's.
+by the greedy per-joint builder (Sec. 3.6.3); ``FACTORISED_ACTIONS``: the same codes scored by a
+factorised network, whose per-joint argmax is exact (beyond the paper). ``STEP_ACTIONS``: the six
+whole-step ids of ``mjxwalk.env.macro`` (Sec. 3.4.1), scored exactly. ``for_phase`` picks a
+config's.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxwalk.agent import select
+from mjxwalk.agent import factorised, select
 from mjxwalk.env import actions, macro
 
 
@@ -51,6 +53,10 @@ LOW_LEVEL_ACTIONS = ActionSpace(
 )
 
 
+#: The same actions scored by a factorised network (``agent.value: factorised``): exact argmax.
+FACTORISED_ACTIONS = dataclasses.replace(LOW_LEVEL_ACTIONS, greedy=factorised.greedy_from_params)
+
+
 def _best_step_action(module, params, obs, key, allowed=None):
     del key  # the exact argmax needs no randomness
     return select.best_discrete_from_params(module, params, obs, macro.NUM_ACTIONS, allowed)
@@ -75,6 +81,6 @@ BY_PHASE = {
 }
 
 
-def for_phase(phase: str) -> ActionSpace:
-    """The action space of a config's ``phase``."""
-    return BY_PHASE[phase]
+def for_phase(phase: str, value: str = "greedy") -> ActionSpace:
+    """The action space of a config's ``phase`` and ``agent.value``."""
+    return FACTORISED_ACTIONS if value == "factorised" else BY_PHASE[phase]

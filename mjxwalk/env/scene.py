@@ -100,8 +100,13 @@ class Scene:
 
     def sample_goal(self, key: jax.Array, start_xy: jax.Array) -> jax.Array:
         """A goal uniform on the ``goal_square`` centred on ``start_xy``, at least
-        ``goal_min_distance`` from it (Sec. 4.2), by rejection."""
+        ``goal_min_distance`` from it (Sec. 4.2), by rejection; or, with ``goal_distance`` > 0,
+        exactly that far from it in a uniformly random direction."""
         env = self.config.env
+        if env.goal_distance > 0:
+            heading = jax.random.uniform(key, (), minval=-jnp.pi, maxval=jnp.pi)
+            offset = env.goal_distance * jnp.stack([jnp.cos(heading), jnp.sin(heading)])
+            return start_xy + offset
         half = env.goal_square / 2
 
         def draw(carry):

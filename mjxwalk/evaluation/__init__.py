@@ -27,7 +27,7 @@ from mjxwalk.evaluation.rollout import (
     make_rollout,
     run_trials,
 )
-from mjxwalk.evaluation.run import Policy, evaluate, load_config, load_policy
+from mjxwalk.evaluation.run import Policy, evaluate, load_config, load_policy, with_goal_distance
 
 __all__ = [
     "COLUMNS",
@@ -47,5 +47,6 @@ __all__ = [
     "run_trials",
     "summarise",
     "trial_rows",
+    "with_goal_distance",
     "write_json",
 ]

@@ -65,6 +65,7 @@ def trial_rows(out: dict, period: float) -> list[dict]:
                 "fell": fell,
                 "fall_time_s": actions * period if fell else None,
                 "actions": actions,
+                "time_s": actions * period,
                 # an invalid step's distance is zeroed by the env: not a measurement
                 "final_distance": None if invalid else _number(out["distance"][i]),
                 "return": _number(out["total_return"][i]),
@@ -98,6 +99,8 @@ def summarise(rows: Sequence[dict]) -> dict:
         "fall_rate": len(falls) / n if n else None,
         "actions_before_fall_mean": _mean([r["actions"] for r in falls]),
         "actions_mean": _mean([r["actions"] for r in rows]),
+        # rows from reports written before time_s existed have none: no mean then
+        "seconds_to_goal_mean": _mean([r.get("time_s") for r in rows if r["reached_goal"]]),
         "return_mean": _mean([r["return"] for r in rows]),
         "final_distance_mean": _mean([r["final_distance"] for r in rows]),
         "dangerous_attempts": sum(r["dangerous_attempts"] for r in rows),

@@ -107,6 +107,8 @@ def evaluate(args: argparse.Namespace) -> int:
     cfg = load_config(args.run_dir, backend)
     if args.safe_mode:
         cfg = dataclasses.replace(cfg, steps=dataclasses.replace(cfg.steps, safe_mode=True))
+    if args.goal_distance is not None:
+        cfg = with_goal_distance(cfg, args.goal_distance)
     run = rundir.RunDir(Path(args.run_dir))
     if args.plots:
         for path in (run.metrics_path, run.episodes_path):
@@ -121,6 +123,20 @@ def evaluate(args: argparse.Namespace) -> int:
             video.renderer.close()
 
 
+def with_goal_distance(cfg, distance: float):
+    """``cfg`` with every goal ``distance`` m from the start (``--goal-distance``).
+
+    Raises:
+        UserError: ``distance`` is not beyond the run's goal radius.
+    """
+    if distance <= cfg.env.goal_radius:
+        raise UserError(
+            f"--goal-distance {distance:g} m must exceed the run's goal radius"
+            f" ({cfg.env.goal_radius:g} m)"
+        )
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, goal_distance=distance))
+
+
 def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None) -> int:
     enable_compilation_cache()
     policy = load_policy(run.root, cfg, args.step)
@@ -133,7 +149,8 @@ def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None
     )
     print(
         f"{args.episodes} trials on {jax.devices()[0].platform}, seed {args.seed}, up to"
-        f" {max_steps * env.period:g} s each ({max_steps} actions of {env.period:g} s)",
+        f" {max_steps * env.period:g} s each ({max_steps} actions of {env.period:g} s)"
+        + (f", goals {cfg.env.goal_distance:g} m away" if cfg.env.goal_distance > 0 else ""),
         flush=True,
     )
     rollout = rollout_lib.make_rollout(policy.trainer, args.episodes, max_steps, every)
@@ -156,6 +173,7 @@ def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None
         "max_seconds": max_steps * env.period,
         "period_s": env.period,
         "safe_mode": bool(args.safe_mode),
+        "goal_distance": cfg.env.goal_distance or None,
         "trials": rows,
         "summary": summary,
         "plots": None,
