@@ -202,7 +202,7 @@ def walk_env(mj_model, mjx_model):
 def test_goals_at_a_fixed_distance_in_every_direction(walk_env):
     env = LowLevelEnv_with_goal_distance(walk_env, 5.0)
     start = jnp.asarray([0.3, -0.2])
-    goals = jax.jit(jax.vmap(env.sample_goal, in_axes=(0, None)))(
+    goals = jax.jit(jax.vmap(env.scene.sample_goal, in_axes=(0, None)))(
         jax.random.split(jax.random.PRNGKey(0), 256), start
     )
     offsets = np.asarray(goals - start)
