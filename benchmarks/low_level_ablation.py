@@ -35,6 +35,7 @@ import mjxwalk  # noqa: E402, F401  (first: it imports mujoco.mjx without the Wa
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from updates_per_second import git_commit  # noqa: E402  (benchmarks/ is the script's folder)
 
 from mjxwalk import config as config_lib  # noqa: E402
 from mjxwalk import evaluation  # noqa: E402
@@ -265,7 +266,7 @@ def write_report(args, backend: str, compile_s: float, results: list[dict]) -> N
         "backend": backend,
         "jax": jax.__version__,
         "python": platform.python_version(),
-        "commit": _commit(),
+        "commit": git_commit(),
         "seconds_per_row": args.seconds,
         "compile_seconds": compile_s,
         "goal_distance": args.goal_distance,
@@ -293,22 +294,6 @@ def format_table(results: list[dict]) -> str:
             f" {e['falls']} | {num(e['seconds_survived_mean'], '{:.2f}')} |"
         )
     return "\n".join(lines)
-
-
-def _commit() -> str | None:
-    import subprocess
-
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=REPO,
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
 
 
 if __name__ == "__main__":

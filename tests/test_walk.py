@@ -308,3 +308,23 @@ def test_figure14_from_chunk_means(tmp_path):
     x, y = plots.series(metrics, "actions_before_fall_mean")
     np.testing.assert_array_equal(x, [10, 20, 30])
     np.testing.assert_array_equal(y, [1.0, 2.0, 3.0])
+
+
+def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config():
+    import sys
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    try:
+        import low_level_ablation as ablation
+    finally:
+        sys.path.remove(str(REPO / "benchmarks"))
+    rows = ablation.ladder()
+    assert [name for name, _ in rows] == [name for name, _ in ablation.INGREDIENTS]
+    for (_, before), (_, after) in zip(rows, rows[1:], strict=False):
+        assert after[: len(before)] == before and len(after) > len(before)
+    last = config_lib.to_dict(config_lib.load(ablation.PAPER, rows[-1][1]))
+    walk = config_lib.to_dict(config_lib.load(WALK))
+    # the budget and what checkpoints keep are the run's, not the recipe's
+    for key in ("total_updates", "save_replay", "save_env_state"):
+        last["train"].pop(key), walk["train"].pop(key)
+    assert last == walk
