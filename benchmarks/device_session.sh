@@ -87,7 +87,10 @@ ablation)
     ;;
 walk)
     # The low level that is meant to walk (issue 16): train, then evaluate at 5 m. WALK_TGZ (a
-    # tar this stage wrote before, carried back) resumes that run instead of starting one.
+    # tar this stage wrote before, joined from its parts and carried back) resumes that run
+    # instead of starting one; on a machine still warm from the last call, runs/gpu-walk is
+    # still there and `python -m mjxwalk.train --resume --run-dir runs/gpu-walk` does it. The
+    # evaluation compiles in about 90 s on an H100: EVAL_S must allow for it.
     if [ -n "${WALK_TGZ:-}" ]; then
         mkdir -p runs && tar xzf "$WALK_TGZ" -C runs || exit 1
         start="--resume"
@@ -97,11 +100,14 @@ walk)
     # shellcheck disable=SC2086
     timeout -k 60 -s TERM "${TRAIN_S:-420}" "$py" -m mjxwalk.train $start --run-dir runs/gpu-walk \
         ${EXTRA:-} > "$OUT/walk_train.log" 2>&1
-    timeout -k 20 "${EVAL_S:-120}" "$py" -m mjxwalk.evaluate --run-dir runs/gpu-walk --episodes 100 \
+    timeout -k 20 "${EVAL_S:-150}" "$py" -m mjxwalk.evaluate --run-dir runs/gpu-walk --episodes 100 \
         --seed 0 --goal-distance 5 --max-seconds "${EVAL_MAX_S:-30}" \
         --json "$OUT/walk_eval${TAG:-}.json" > "$OUT/walk_eval${TAG:-}.log" 2>&1
     tail -n 3 "$OUT/walk_eval${TAG:-}.log"
-    tar_runs
+    # episodes.jsonl (about 30 MB after 8 minutes at 4,096 envs) stays behind; the rest comes
+    # back in parts under the tool's 16 MB a file: cat walk.tgz.part* | tar xz -C runs
+    tar czf /tmp/walk.tgz --exclude=episodes.jsonl -C runs gpu-walk
+    split -b 15M /tmp/walk.tgz "$OUT/walk.tgz.part"
     ;;
 resume)
     # The high-level run alone, from its last checkpoint, for RESUME_S more seconds.
