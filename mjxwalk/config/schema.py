@@ -454,6 +454,8 @@ class Config:
     def validate(self, where: str = "config") -> None:
         if self.phase not in PHASES:
             raise ConfigError(f"{where}.phase must be one of {list(PHASES)}, got {self.phase!r}")
+        if not 0 <= self.seed < 2**32:  # jax.random.PRNGKey takes a 32-bit seed
+            raise ConfigError(f"{where}.seed must be in [0, 2**32), got {self.seed}")
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             if dataclasses.is_dataclass(value):
