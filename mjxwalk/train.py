@@ -53,7 +53,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="start afresh in an existing --run-dir (the old one is renamed, never deleted)",
     )
     add_distributed_flags(parser)
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    if args.resume and args.overwrite:
+        raise UserError(
+            "--resume and --overwrite exclude each other: --resume continues the run in --run-dir,"
+            " --overwrite starts a new one there"
+        )
+    return args
 
 
 def config_path(name: str) -> Path:
@@ -94,10 +100,18 @@ def load_config(args: argparse.Namespace, backend: str):
         raise UserError("a multi-host run needs --run-dir (the same on every process)")
     cfg = config_lib.resolve(config_lib.load(config_path(args.config), args.overrides), backend)
     config_lib.derive(cfg, backend, parallel.device_count(cfg))  # the batch splits evenly
+    _check_demo_file(cfg)
     root = args.run_dir or rundir.default_run_dir(cfg.phase, cfg.seed)
     return cfg, rundir.prepare(
         root, resume=False, overwrite=args.overwrite, config_dict=config_lib.to_dict(cfg)
     )
+
+
+def _check_demo_file(cfg) -> None:
+    """A missing ``shaping.demo_file`` is refused before the run folder is made."""
+    demo_file = cfg.shaping.demo_file
+    if cfg.shaping.enabled and demo_file and not Path(demo_file).is_file():
+        raise UserError(f"config.shaping.demo_file: demonstration file {demo_file} does not exist")
 
 
 def main(argv=None, make_env=None) -> int:
