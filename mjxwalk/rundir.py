@@ -179,7 +179,11 @@ def saved_config(run: RunDir | str | Path) -> dict:
     if not path.is_file():
         raise UserError(f"{path} not found")
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = config_lib.parse_yaml(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, yaml.reader.ReaderError):
+        raise UserError(f"{path} is not a text YAML file (not UTF-8 text)") from None
+    except config_lib.DuplicateKeyError as err:
+        raise UserError(f"{path}: {err}") from None
     except yaml.YAMLError:
         raise UserError(f"{path} is not valid YAML") from None
     if not isinstance(raw, dict):

@@ -11,7 +11,7 @@ An unknown key, a value of the wrong type or a value out of range raises ``Confi
 one-line message naming the key, which the CLIs print without a traceback.
 """
 
-from mjxwalk.config.loading import from_dict, load, to_dict
+from mjxwalk.config.loading import DuplicateKeyError, from_dict, load, parse_yaml, to_dict
 from mjxwalk.config.plan import (
     AUTO_NUM_ENVS,
     EnvPlan,
@@ -58,6 +58,7 @@ __all__ = [
     "AgentConfig",
     "Config",
     "ConfigError",
+    "DuplicateKeyError",
     "EnvConfig",
     "EnvPlan",
     "GaitConfig",
@@ -73,6 +74,7 @@ __all__ = [
     "from_dict",
     "gait_params",
     "load",
+    "parse_yaml",
     "replay_groups",
     "resolve",
     "scene_timestep",
