@@ -100,8 +100,8 @@ def test_bad_files(tmp_path):
         (
             ["--config", str(TINY_CONFIG), "--set", "agent.widths=3"],
             "mjxwalk.train: error: unknown key config.agent.widths (known: acting_refresh,"
-            " activation, gamma, grad_clip, hidden, l1, l2, learning_rate, optimizer,"
-            " target_refresh)",
+            " activation, double_q, gamma, grad_clip, hidden, l1, l2, layer_norm, learning_rate,"
+            " n_step, optimizer, target_refresh, value)",
         ),
         (
             ["--config", str(TINY_CONFIG), "--set", "train.minibatch=big"],
