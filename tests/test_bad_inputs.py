@@ -203,6 +203,18 @@ def _a_run_folder(*flags: str):
     return make
 
 
+def _resume_saved(text: str):
+    """``--resume`` of a run folder whose config.yaml is ``text``."""
+
+    def make(tmp_path):
+        run = tmp_path / "saved-run"
+        run.mkdir()
+        (run / "config.yaml").write_text(text)
+        return ["--resume", "--run-dir", str(run)]
+
+    return make
+
+
 def _a_folder_as_config(tmp_path):
     (tmp_path / "configs-dir").mkdir()
     return ["--config", str(tmp_path / "configs-dir")]
@@ -220,6 +232,16 @@ CLI_CASES = [
     ("seed-huge", _tiny("seed=100000000000000000000000"), "config.seed must be in [0, 2**32)"),
     ("nan", _tiny("env.episode_seconds=.nan"), "config.env.episode_seconds must be finite"),
     ("inf", _tiny("agent.learning_rate=.inf"), "config.agent.learning_rate must be finite"),
+    (
+        "resume-nan-saved",
+        _resume_saved(_with("env", "episode_seconds: .nan")),
+        "config.env.episode_seconds must be finite",
+    ),
+    (
+        "resume-duplicate-saved",
+        _resume_saved(TINY_TEXT + "seed: 3\n"),
+        "{tmp}/saved-run/config.yaml: key 'seed' is given twice, at lines 5 and 25",
+    ),
     (
         "missing-demo-file",
         _tiny("shaping.enabled=true", "shaping.demo_file=no/such/demos.npz"),
