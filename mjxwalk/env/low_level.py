@@ -285,7 +285,10 @@ class LowLevelEnv:
         finite, fell = end.finite, end.fell
         # the distance before the step, from the state it began in (after an auto-reset that is
         # the new episode's start; info still describes the episode that ended)
-        prev_distance = jnp.linalg.norm(state.goal - state.data.xpos[self.atlas.pelvis_body, :2])
+        pelvis = self.atlas.pelvis_body
+        prev_distance, _ = observe.goal_geometry(
+            state.data.xpos[pelvis], state.data.xmat[pelvis], state.goal
+        )
         terms = self._rewards(
             features,
             directions,
