@@ -1,8 +1,9 @@
 """The low-level ablation (issue 16): the paper's config, then one walking ingredient at a time.
 
 Every variant runs in this one process (one process per GPU: several side by side each ran 4.5x
-slower). Their programs compile side by side in threads, since XLA compiles outside the GIL;
-then each trains for the same wall-clock budget, one after another, and each policy is
+slower). Their programs compile in threads, since XLA compiles outside the GIL, and the rows
+train one after another as soon as their programs are ready, so later rows compile while earlier
+ones train. Each trains for the same wall-clock budget, and each policy is
 evaluated greedily on the same trials: goals exactly ``--goal-distance`` m away in uniformly
 random directions, from the same start poses (the same seed). Rows are cumulative: row k is row
 k - 1 plus one ingredient, and the last row is configs/low_level_walk.yaml itself.
@@ -117,11 +118,19 @@ def ladder(rows: int | None = None) -> list[tuple[str, list[str]]]:
 
 
 def build(name: str, overrides: list[str], extra: list[str], backend: str):
+    began = time.monotonic()
     cfg = config_lib.resolve(config_lib.load(PAPER, [*overrides, *extra]), backend)
     trainer = trainer_lib.make_train(cfg)
     state = trainer.jit_init()(jax.random.PRNGKey(cfg.seed))
     chunk = trainer.jit_chunk().lower(state).compile()
-    return {"name": name, "cfg": cfg, "trainer": trainer, "state": state, "chunk": chunk}
+    return {
+        "name": name,
+        "cfg": cfg,
+        "trainer": trainer,
+        "state": state,
+        "chunk": chunk,
+        "compile_train_s": time.monotonic() - began,
+    }
 
 
 def train(row: dict, seconds: float, log=print) -> dict:
@@ -161,6 +170,7 @@ def train(row: dict, seconds: float, log=print) -> dict:
 def compile_eval(row: dict, trials: int, seconds: float, distance: float, seed: int) -> dict:
     """The row's evaluation rollout (``mjxwalk.evaluate``'s) at ``distance`` m, compiled now,
     so that the rows' evaluations compile side by side too."""
+    began = time.monotonic()
     cfg = evaluation.with_goal_distance(row["cfg"], distance)
     trainer = trainer_lib.make_train(cfg)
     env = trainer.env
@@ -175,6 +185,7 @@ def compile_eval(row: dict, trials: int, seconds: float, distance: float, seed: 
         "carry": carry,
         "until": until,
         "period": env.period,
+        "compile_eval_s": time.monotonic() - began,
     }
 
 
@@ -225,21 +236,23 @@ def main(argv=None) -> int:
     )
 
     began = time.monotonic()
-    with concurrent.futures.ThreadPoolExecutor(args.threads) as pool:
-        rows = list(pool.map(lambda v: build(*v, args.set, backend), variants))
-        evals = list(
-            pool.map(
-                lambda r: compile_eval(
-                    r, args.trials, args.eval_seconds, args.goal_distance, args.seed
-                ),
-                rows,
-            )
-        )
-    compile_s = time.monotonic() - began
-    print(f"built and compiled {len(rows)} chunks in {compile_s:.0f} s", flush=True)
+    pool = concurrent.futures.ThreadPoolExecutor(args.threads)
 
-    results = []
-    for row, ev in zip(rows, evals, strict=True):
+    def prepare(variant):  # a row's training and evaluation programs, compiled
+        row = build(*variant, args.set, backend)
+        ev = compile_eval(row, args.trials, args.eval_seconds, args.goal_distance, args.seed)
+        return row, ev
+
+    pending = [pool.submit(prepare, v) for v in variants]
+    results, compile_s = [], 0.0
+    for future in pending:  # in ladder order; the rows behind keep compiling meanwhile
+        row, ev = future.result()
+        compile_s = time.monotonic() - began
+        print(
+            f"{row['name']}: ready at {compile_s:.0f} s (train program"
+            f" {row['compile_train_s']:.0f} s, evaluation {ev['compile_eval_s']:.0f} s)",
+            flush=True,
+        )
         trained = train(row, args.seconds)
         t0 = time.monotonic()
         evaluated = run_eval(row, ev)
@@ -249,13 +262,16 @@ def main(argv=None) -> int:
                 "row": row["name"],
                 "num_envs": int(row["cfg"].env.num_envs),
                 "control_hz": row["cfg"].env.control_hz,
+                "compile_train_s": row["compile_train_s"],
+                "compile_eval_s": ev["compile_eval_s"],
                 **trained,
                 "eval": evaluated,
             }
         )
-        del row["chunk"]  # free its buffers before the next row trains
+        del row["chunk"], row["state"]  # free its buffers before the next row trains
         if args.json:  # after every row, so a run cut short keeps the rows it finished
             write_report(args, backend, compile_s, results)
+    pool.shutdown()
     print(format_table(results))
     return 0
 
@@ -268,7 +284,7 @@ def write_report(args, backend: str, compile_s: float, results: list[dict]) -> N
         "python": platform.python_version(),
         "commit": git_commit(),
         "seconds_per_row": args.seconds,
-        "compile_seconds": compile_s,
+        "seconds_until_last_row_ready": compile_s,
         "goal_distance": args.goal_distance,
         "eval_trials": args.trials,
         "eval_seconds": args.eval_seconds,
