@@ -185,17 +185,34 @@ class TensorBoardWriter:
     Without ``tensorboardX`` a one-time note on stderr says how to get it, and every method does
     nothing, so training never depends on it.
 
+    The events are written in the calling thread (tensorboardX's ``EventsWriter``), not through
+    ``SummaryWriter``'s queue and worker thread, whose ``flush`` does not wait for the queue: here
+    ``flush`` returns with every event so far on disk, which the host loop relies on before each
+    checkpoint (a resumed run's logs hold exactly the updates up to its checkpoint). Each
+    ``scalars`` call is one event holding all its values.
+
     Args:
         directory: The folder for the event files (created when missing). A resumed run adds a new
             event file there, which TensorBoard reads together with the old ones.
-        flush_secs: How often pending events reach the disk.
+        flush_secs: The longest time written events wait in memory before they reach the disk.
+        clock: The time source in seconds, for ``flush_secs`` (for tests).
     """
 
-    def __init__(self, directory: str | Path, *, flush_secs: float = 30.0):
+    def __init__(
+        self,
+        directory: str | Path,
+        *,
+        flush_secs: float = 30.0,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         global _tensorboard_noted
         self.directory = Path(directory)
+        self._flush_secs = flush_secs
+        self._clock = clock
         try:  # optional: without it the run goes on, and says so once
-            from tensorboardX import SummaryWriter
+            import tensorboardX  # noqa: F401  (the package first: it decides, not a submodule)
+            from tensorboardX.event_file_writer import EventsWriter
+            from tensorboardX.proto import event_pb2, summary_pb2
         except ImportError:
             self._writer = None
             if not _tensorboard_noted:
@@ -206,8 +223,12 @@ class TensorBoardWriter:
                     file=sys.stderr,
                 )
             return
+        self._event_pb2, self._summary_pb2 = event_pb2, summary_pb2
         self.directory.mkdir(parents=True, exist_ok=True)
-        self._writer = SummaryWriter(str(self.directory), flush_secs=flush_secs)
+        # "events" is the prefix SummaryWriter uses: events.out.tfevents.<time>.<host>
+        self._writer = EventsWriter(str(self.directory / "events"))
+        self._writer.flush()  # the file-version record: TensorBoard sees the run at once
+        self._flushed = self._clock()
 
     @property
     def enabled(self) -> bool:
@@ -218,15 +239,26 @@ class TensorBoardWriter:
         """Writes every finite scalar in ``metrics`` at ``step``, tagged by ``tag_for``."""
         if self._writer is None:
             return
-        for key, value in scalar_items(metrics):
-            self._writer.add_scalar(tag_for(key), value, int(step))
+        summary = self._summary_pb2.Summary(
+            value=[
+                self._summary_pb2.Summary.Value(tag=tag_for(key), simple_value=value)
+                for key, value in scalar_items(metrics)
+            ]
+        )
+        event = self._event_pb2.Event(wall_time=time.time(), step=int(step), summary=summary)
+        self._writer.write_event(event)
+        if self._clock() - self._flushed >= self._flush_secs:
+            self.flush()
 
     def flush(self) -> None:
+        """Puts every event written so far on disk."""
         if self._writer is not None:
             self._writer.flush()
+            self._flushed = self._clock()
 
     def close(self) -> None:
         if self._writer is not None:
+            self._writer.flush()
             self._writer.close()
             self._writer = None
 
