@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.experimental import multihost_utils
 
-from mjxwalk import checkpoint, chunk_metrics, metrics_log, parallel, trainer
+from mjxwalk import checkpoint, chunk_metrics, log_cut, metrics_log, parallel, trainer
 from mjxwalk.errors import UserError
 from mjxwalk.jax_setup import enable_compilation_cache
 from mjxwalk.shaping import demo_set
@@ -80,6 +80,11 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
         if resume:
             say("no checkpoint in the run folder yet; starting it from the beginning")
         state = trainer_.jit_init()(jax.random.PRNGKey(cfg.seed))
+    if resume and writer:
+        # The killed run may have logged updates after its last checkpoint; this run logs them
+        # again, so they move aside first (mjxwalk.log_cut).
+        for note in log_cut.cut_logs(run, int(state.updates)):
+            say(note)
 
     start = time.monotonic()
     chunk = trainer_.jit_chunk().lower(state).compile()
@@ -114,6 +119,9 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
                 }
             )
             if chunks_done % t.checkpoint_every == 0:
+                # Every event up to the checkpoint reaches the disk before it: a resumed run
+                # cuts the later ones (mjxwalk.log_cut), and nothing of its own update is lost.
+                board.flush()
                 checkpoint.save_state(ckpts, state, cfg)
             stalled = (
                 stalled + 1
@@ -127,6 +135,7 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
                     f" non-finite loss or gradient (checkpoint {int(state.updates)} saved);"
                     " lower agent.learning_rate or set agent.grad_clip"
                 )
+        board.flush()
         checkpoint.save_state(ckpts, state, cfg)
     stopped = stop.requested or int(state.updates) < t.total_updates
     why = "stop requested" if stopped else "budget reached"
