@@ -32,6 +32,7 @@ import os
 import struct
 from pathlib import Path
 
+from mjxwalk.errors import UserError
 from mjxwalk.rundir import RunDir
 
 _STAMP = "%Y%m%d-%H%M%S"
@@ -169,8 +170,20 @@ def cut_logs(run: RunDir, update: int, now: datetime.datetime | None = None) -> 
 
     Returns:
         One line for each log that was cut, saying how much went where, for the user.
+
+    Raises:
+        UserError: A log cannot be read or written (a read-only folder, a full disk).
     """
     stamp = (now if now is not None else datetime.datetime.now()).strftime(_STAMP)
+    try:
+        return _cut(run, update, stamp)
+    except OSError as err:
+        raise UserError(
+            f"cannot cut the logs of {run.root} back to update {update}: {err}"
+        ) from err
+
+
+def _cut(run: RunDir, update: int, stamp: str) -> list[str]:
     notes = []
     for path in (run.metrics_path, run.episodes_path):
         if not path.is_file():

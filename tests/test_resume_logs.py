@@ -29,6 +29,7 @@ from mjxwalk import config as config_lib
 from mjxwalk import log_cut, rundir
 from mjxwalk import trainer as trainer_lib
 from mjxwalk.checkpoint import Checkpoints, restore_state
+from mjxwalk.errors import UserError
 from mjxwalk.metrics_log import TensorBoardWriter, read_jsonl
 
 from .conftest import REPO
@@ -210,6 +211,26 @@ def test_two_cuts_in_one_second_keep_both_copies(tmp_path):
         "events.out.tfevents.1.host": _record(_event(8)),
         "events.out.tfevents.2.host": _record(_event(12)),
     }
+
+
+def test_a_log_that_cannot_be_cut_is_a_user_error(tmp_path, monkeypatch):
+    run = rundir.RunDir(tmp_path / "run")
+    run.root.mkdir()
+    run.metrics_path.write_bytes(_rows(4, 8, 12))
+
+    def refuse(path, data):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    # root ignores file permissions, so the refusal is made here
+    monkeypatch.setattr(log_cut, "_write_synced", refuse)
+    aside = run.root / f"metrics.jsonl.cut-{STAMP}"
+    with pytest.raises(UserError) as err:
+        log_cut.cut_logs(run, 8, now=NOW)
+    assert str(err.value) == (
+        f"cannot cut the logs of {run.root} back to update 8: [Errno 13] Permission denied: "
+        f"'{aside}'"
+    )
+    assert run.metrics_path.read_bytes() == _rows(4, 8, 12)  # the log is as it was
 
 
 # --- TensorBoard flush -------------------------------------------------------------------------
