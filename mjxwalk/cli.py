@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
+import argparse
 import os
+import re
 import sys
 from collections.abc import Callable
 
 from mjxwalk.errors import ConfigError, UserError
 
-__all__ = ["EXIT_USAGE", "UserError", "add_distributed_flags", "add_override_flag", "run_main"]
+__all__ = [
+    "EXIT_USAGE",
+    "ArgumentParser",
+    "UserError",
+    "add_distributed_flags",
+    "add_override_flag",
+    "plain",
+    "run_main",
+]
 
 EXIT_USAGE = 2
 #: Environment variables read when the flags are not given (JAX also reads
@@ -16,6 +26,24 @@ EXIT_USAGE = 2
 ENV_COORDINATOR = "MJXWALK_COORDINATOR"
 ENV_NUM_PROCESSES = "MJXWALK_NUM_PROCESSES"
 ENV_PROCESS_ID = "MJXWALK_PROCESS_ID"
+
+
+def plain(text: str) -> str:
+    """``text`` without reST's inline code and reference quotes, for ``--help``: the docstrings
+    the descriptions come from are written for Sphinx, not for a terminal."""
+    return re.sub(r"`{1,2}([^`]+)`{1,2}", r"\1", text)
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse for every mjxwalk command: a bad flag is a ``UserError``, so ``run_main`` prints
+    it as one ``prog: error: ...`` line and exits 2, like every other mistake (argparse itself
+    prints its whole usage block first), and the description is plain text."""
+
+    def __init__(self, *args, description: str | None = None, **kwargs):
+        super().__init__(*args, description=plain(description) if description else None, **kwargs)
+
+    def error(self, message: str):
+        raise UserError(f"{message} (see --help)")
 
 
 def add_override_flag(parser, help_text: str = "override one config value (repeatable)") -> None:

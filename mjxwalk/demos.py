@@ -16,13 +16,13 @@ import json
 from pathlib import Path
 
 from mjxwalk import config as config_lib
-from mjxwalk.cli import add_override_flag, run_main
+from mjxwalk.cli import ArgumentParser, add_override_flag, run_main
 from mjxwalk.errors import UserError
 from mjxwalk.train import config_path
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="mjxwalk.demos", description=__doc__.splitlines()[0])
+    parser = ArgumentParser(prog="mjxwalk.demos", description=__doc__.splitlines()[0])
     parser.add_argument(
         "--config", required=True, help="a low-level YAML config (or a name in configs/)"
     )

@@ -38,7 +38,7 @@ import argparse
 import math
 from collections.abc import Sequence
 
-from mjxwalk.cli import run_main
+from mjxwalk.cli import ArgumentParser, run_main
 from mjxwalk.errors import UserError
 
 DEFAULT_EPISODES = 10
@@ -66,16 +66,8 @@ def _positive_float(text: str) -> float:
     return value
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse, but a bad flag is a ``UserError``: one line and exit 2 through ``run_main``,
-    like every other mistake (argparse would also print the whole usage)."""
-
-    def error(self, message: str):
-        raise UserError(message)
-
-
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    parser = _Parser(prog="mjxwalk.evaluate", description=__doc__.splitlines()[0])
+    parser = ArgumentParser(prog="mjxwalk.evaluate", description=__doc__.splitlines()[0])
     parser.add_argument("--run-dir", required=True, help="the run folder to evaluate")
     parser.add_argument(
         "--step", type=_non_negative_int, help="checkpoint to load (default: the latest)"

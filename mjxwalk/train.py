@@ -31,19 +31,27 @@ import jax
 
 from mjxwalk import config as config_lib
 from mjxwalk import parallel, rundir
-from mjxwalk.cli import add_distributed_flags, add_override_flag, run_main
+from mjxwalk.cli import ArgumentParser, add_distributed_flags, add_override_flag, run_main
 from mjxwalk.errors import UserError
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+# argparse's own usage line would show --config as optional: it is required unless resuming.
+USAGE = """%(prog)s --config FILE [--set KEY=VALUE ...] [--run-dir DIR] [--overwrite]
+       %(prog)s --resume --run-dir DIR [--set KEY=VALUE ...] [--config FILE]"""
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="mjxwalk.train", description=__doc__.splitlines()[0])
+    parser = ArgumentParser(prog="mjxwalk.train", usage=USAGE, description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--config", help="YAML config file, or a name in configs/ (e.g. low_level.yaml)"
+        "--config",
+        metavar="FILE",
+        help="YAML config file, or a name in configs/ (e.g. low_level.yaml); required, but for"
+        " --resume, which takes the run's saved config",
     )
     add_override_flag(parser, "override one config value, e.g. --set env.num_envs=64 (repeatable)")
-    parser.add_argument("--run-dir", help="run folder (default: runs/<phase>-s<seed>-<time>)")
+    parser.add_argument(
+        "--run-dir", metavar="DIR", help="run folder (default: runs/<phase>-s<seed>-<time>)"
+    )
     parser.add_argument(
         "--resume", action="store_true", help="continue the run in --run-dir from its checkpoint"
     )
