@@ -466,7 +466,11 @@ class StopSignal:
         self.signal = signum
         if self._note:
             name = signal.Signals(signum).name
-            message = f"\n{name}: stopping after the current update (Ctrl-C again to quit now)\n"
+            # the host loop checks the flag between jitted chunks, so the chunk running now ends
+            message = (
+                f"\n{name}: stopping after the current chunk of updates, with a checkpoint"
+                " (Ctrl-C again to quit now)\n"
+            )
             # os.write on fd 2 rather than print: a handler can run in the middle of another
             # print, and re-entering a buffered stream raises.
             with contextlib.suppress(OSError):

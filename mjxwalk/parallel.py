@@ -76,7 +76,9 @@ def device_count(cfg: Config) -> int:
     if wanted == "auto":
         return available
     if wanted > available:
-        raise ConfigError(f"config.train.devices is {wanted}, but JAX sees {available} devices")
+        raise ConfigError(
+            f"config.train.devices is {wanted}, but JAX sees {_count(available, 'device')}"
+        )
     if jax.process_count() > 1 and wanted != available:
         raise ConfigError(
             f"config.train.devices must be 'auto' or {available} (every device of every"
@@ -103,3 +105,8 @@ def to_host(tree):
     if jax.process_count() == 1:
         return tree
     return multihost_utils.process_allgather(tree, tiled=True)
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 device``, ``2 devices``."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"

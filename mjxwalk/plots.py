@@ -3,10 +3,12 @@
 ``write_plots(run_dir, out_dir)`` reads ``metrics.jsonl`` and ``episodes.jsonl`` and writes:
 
 - ``trials.png``: the paper's Figure 14, from ``episodes.jsonl``: the actions performed before
-  falling in each logged trial (episode), and each trial's average reward per action.
+  falling in each logged training episode (the paper's "trials" are its training episodes), and
+  each episode's average reward per action.
 - ``training.png``: goal rate, TD loss and mean Q against updates, from ``metrics.jsonl``.
 - ``reward_terms.png``: each reward term (``reward/<term>``, mean unscaled value per step)
-  against updates.
+  against updates, and ``reward/fall``, the share of steps that ended in a fall: such a step's
+  reward is ``-reward.max_total`` in place of the sum of the terms (Sec. 3.6.6).
 
 Figures are drawn on ``matplotlib.figure.Figure`` with an explicit Agg canvas, never through
 ``pyplot``, so no GUI backend is touched and the process-wide backend stays as it was.
@@ -133,29 +135,34 @@ def plot_trials(episodes: Sequence[dict], path: Path) -> Path:
     else:
         _no_data(top, "finished episode")
         _no_data(bottom, "finished episode")
-    top.set(title="Actions performed before falling, per trial", ylabel="actions")
+    top.set(title="Actions performed before falling, per training episode", ylabel="actions")
     bottom.set(
-        title="Average reward per trial",
-        xlabel="trial (logged episode, in order)",
+        title="Average reward per training episode",
+        xlabel="training episode (as logged in episodes.jsonl, in order)",
         ylabel="return / actions (scaled)",
     )
     fig.savefig(path)
     return path
 
 
-def _curves(axes, metrics: Sequence[dict], panels: Sequence[tuple[str, str]]) -> None:
-    for ax, (key, label) in zip(axes, panels, strict=True):
+def _curves(axes, metrics: Sequence[dict], panels: Sequence[tuple[str, str, str]]) -> None:
+    """One curve per panel: ``(metrics key, title, y label)``, against updates."""
+    for ax, (key, title, ylabel) in zip(axes, panels, strict=True):
         x, y = series(metrics, key)
         if x.size:
             ax.plot(x, y, marker="." if x.size < 50 else None, lw=1)
         else:
             _no_data(ax, key)
-        ax.set(title=label, xlabel="updates")
+        ax.set(title=title, xlabel="updates", ylabel=ylabel)
 
 
 def plot_training(metrics: Sequence[dict], path: Path) -> Path:
     """Goal rate, loss and mean Q against updates."""
-    panels = (("goal_rate", "goal rate"), ("loss", "TD loss"), ("q_mean", "mean Q"))
+    panels = (
+        ("goal_rate", "Goal rate of the chunk's episodes", "share reaching the goal"),
+        ("loss", "TD loss (chunk mean)", "loss"),
+        ("q_mean", "Mean Q of the updates' minibatches", "Q (scaled reward)"),
+    )
     fig, axes = _new_figure(len(panels))
     _curves(axes, metrics, panels)
     fig.savefig(path)
@@ -167,9 +174,9 @@ def plot_figure14_chunks(metrics: Sequence[dict], path: Path) -> Path:
     falling, the mean episode return, and the goal rate, against updates. For runs too large to
     keep ``episodes.jsonl`` (a GPU run logs hundreds of thousands of episodes)."""
     panels = (
-        ("actions_before_fall_mean", "Actions performed before falling (chunk mean)"),
-        ("episode_return_mean", "Episode return (chunk mean, scaled)"),
-        ("goal_rate", "Goal rate of the chunk's episodes"),
+        ("actions_before_fall_mean", "Actions performed before falling (chunk mean)", "actions"),
+        ("episode_return_mean", "Episode return (chunk mean, scaled)", "return"),
+        ("goal_rate", "Goal rate of the chunk's episodes", "share reaching the goal"),
     )
     fig, axes = _new_figure(len(panels))
     _curves(axes, metrics, panels)
@@ -187,13 +194,21 @@ def reward_terms(metrics: Sequence[dict]) -> list[str]:
     return list(seen)
 
 
+def reward_panel(key: str) -> tuple[str, str, str]:
+    """The panel of one ``reward/<term>`` key: ``(key, title, y label)``. ``reward/fall`` is no
+    term but the share of steps that fell, whose reward replaces the terms' sum."""
+    if key == "reward/fall":
+        return key, "reward/fall: steps that fell (reward -max_total instead)", "share of steps"
+    return key, f"{key} (mean per step, unscaled)", "term value"
+
+
 def plot_reward_terms(metrics: Sequence[dict], path: Path) -> Path:
     """One panel per reward term against updates."""
     terms = reward_terms(metrics) or ["reward/time"]
     cols = 2
     rows = math.ceil(len(terms) / cols)
     fig, axes = _new_figure(rows, cols, size=(5.0, 2.6))
-    panels = [(key, f"{key} (mean per step, unscaled)") for key in terms]
+    panels = [reward_panel(key) for key in terms]
     _curves(axes[: len(terms)], metrics, panels)
     for ax in axes[len(terms) :]:
         ax.set_visible(False)
@@ -221,6 +236,7 @@ def write_plots(run_dir: str | Path, out_dir: str | Path) -> list[Path]:
 
 __all__ = [
     "plot_figure14_chunks",
+    "reward_panel",
     "reward_terms",
     "running_mean",
     "series",

@@ -118,16 +118,26 @@ def make_renderer(model, gl: str, width: int = WIDTH, height: int = HEIGHT):
             _activate_gl(gl)
             return mujoco.Renderer(model, height=height, width=width)
         except Exception as err:  # every GL failure has the same fix for the user
-            reason = str(err).splitlines()[0] if str(err).strip() else type(err).__name__
             hint = _GL_HINTS.get(gl, "set MUJOCO_GL to egl or osmesa")
             message = (
                 f"--video: cannot create the OpenGL context with MUJOCO_GL={gl}"
-                f" ({type(err).__name__}: {reason[:120]}); {hint}"
+                f" ({type(err).__name__}: {first_sentence(str(err))}); {hint}"
             )
         gc.collect()
     finally:
         sys.unraisablehook = previous
     raise UserError(message)
+
+
+def first_sentence(text: str, limit: int = 160) -> str:
+    """The first sentence of an error message, for a one-line error: PyOpenGL's go on with
+    advice about ``bool(function)`` that does not apply here. Longer than ``limit``
+    characters, it is cut at a word and ends in "..."; an empty message is "(no message)"."""
+    line = next((part.strip() for part in text.splitlines() if part.strip()), "")
+    sentence = line.split(". ", 1)[0].rstrip(".")
+    if len(sentence) > limit:
+        sentence = sentence[:limit].rsplit(" ", 1)[0] + "..."
+    return sentence or "(no message)"
 
 
 def _drop_failed_gl_context(previous):

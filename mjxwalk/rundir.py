@@ -121,8 +121,7 @@ def prepare(
     if resume and overwrite:
         raise UserError("--resume and --overwrite cannot be used together")
     if resume:
-        if not root.is_dir():
-            raise UserError(f"cannot resume {root}: no such folder")
+        _check_resumable(root)
         run = RunDir(root)
         if not run.config_path.is_file():
             raise UserError(
@@ -143,6 +142,14 @@ def prepare(
     run = RunDir(root)
     write_config(run, config_dict)
     return run
+
+
+def _check_resumable(root: Path) -> None:
+    """Refuses a ``--resume`` folder that is missing or is a file."""
+    if root.exists() and not root.is_dir():
+        raise UserError(f"cannot resume {root}: it is a file, not a run folder")
+    if not root.is_dir():
+        raise UserError(f"cannot resume {root}: no such folder")
 
 
 def _aside_name(root: Path, now: datetime.datetime) -> Path:
@@ -207,8 +214,7 @@ def resumed_config(
         UserError: No such folder, or a change the rules refuse.
         ConfigError: The saved or given config is not valid.
     """
-    if not Path(run_dir).is_dir():
-        raise UserError(f"cannot resume {run_dir}: no such folder")
+    _check_resumable(Path(run_dir))
     saved = saved_config(run_dir)
     for assignment in overrides:
         key = assignment.split("=", 1)[0].strip()

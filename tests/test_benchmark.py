@@ -27,6 +27,9 @@ def test_quick_benchmark_prints_the_table_and_writes_json(tmp_path):
         str(TINY_CONFIG),
         "--json",
         str(out),
+        # 196 s alone on the 2-core CI machine (issue 19); three times that, and some, so that
+        # a loaded machine does not fail it
+        timeout=1800,
     )
     assert result.returncode == 0, result.stderr[-3000:]
     header = next(line for line in result.stdout.splitlines() if line.startswith("| batch"))

@@ -627,7 +627,7 @@ def test_stop_signal_sets_the_flag_and_restores_handlers(capfd):
         os.kill(os.getpid(), signal.SIGTERM)  # a repeated SIGTERM changes nothing
         time.sleep(0.05)
     assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
-    assert "SIGTERM: stopping after the current update" in capfd.readouterr().err
+    assert "SIGTERM: stopping after the current chunk of updates" in capfd.readouterr().err
 
 
 def test_second_ctrl_c_raises():

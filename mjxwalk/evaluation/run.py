@@ -33,6 +33,8 @@ def load_config(run_dir: str | Path, backend: str):
         ConfigError: ``config.yaml`` is not a valid config.
     """
     root = Path(run_dir)
+    if root.exists() and not root.is_dir():
+        raise UserError(f"run folder {root} is a file, not a folder")
     if not root.is_dir():
         raise UserError(f"run folder {root} not found")
     run = rundir.RunDir(root)
