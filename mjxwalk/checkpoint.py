@@ -12,7 +12,12 @@ says), any device count on either side, and the parameters alone for evaluation.
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import logging
+import re
 import sys
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -31,6 +36,7 @@ if TYPE_CHECKING:  # annotations only: the trainer imports this module
 # Orbax keeps a single saved item in this sub-folder of each step's folder.
 _ITEM = "default"
 _REASON_CHARS = 160
+_TENSORSTORE_READ = re.compile(r'(?P<code>[A-Z_]+): .*?Error reading "(?P<array>[^"]+?)/\.z')
 
 
 class Checkpoints:
@@ -61,17 +67,20 @@ class Checkpoints:
         self.read_only = read_only
         if read_only and not self.directory.is_dir():
             raise UserError(f"no checkpoints in {self.directory} (no such folder)")
-        options = ocp.CheckpointManagerOptions(
-            max_to_keep=None if read_only else keep,
-            create=not read_only,
-            read_only=read_only,
-            multiprocessing_options=multiprocessing,
-        )
-        # The handler is named so that a fresh manager can read a step's metadata (shapes,
-        # dtypes) before restoring; without it orbax only learns the item type from the save.
-        self._manager = ocp.CheckpointManager(
-            self.directory, options=options, item_handlers=ocp.StandardCheckpointHandler()
-        )
+        # orbax logs warnings on opening read-only, and on every step folder without its
+        # metadata file (which restore reports in one line)
+        with _quiet_absl():
+            options = ocp.CheckpointManagerOptions(
+                max_to_keep=None if read_only else keep,
+                create=not read_only,
+                read_only=read_only,
+                multiprocessing_options=multiprocessing,
+            )
+            # The handler is named so that a fresh manager can read a step's metadata (shapes,
+            # dtypes) before restoring; without it orbax only learns the item type from the save.
+            self._manager = ocp.CheckpointManager(
+                self.directory, options=options, item_handlers=ocp.StandardCheckpointHandler()
+            )
 
     def save(self, step: int, state: Any, *, wait: bool = True) -> bool:
         """Saves ``state`` as checkpoint ``step`` and drops the oldest beyond ``keep``.
@@ -115,14 +124,30 @@ class Checkpoints:
 
     def latest_step(self) -> int | None:
         """The newest saved step, or None when there is none."""
-        return self._manager.latest_step()
+        with _quiet_absl():
+            return self._manager.latest_step()
 
     def all_steps(self) -> list[int]:
         """The saved steps, oldest first."""
-        return sorted(self._manager.all_steps())
+        with _quiet_absl():
+            return sorted(self._manager.all_steps())
 
-    def restore(self, template: Any, step: int | None = None, *, partial: bool = False) -> Any:
+    def restore(
+        self,
+        template: Any,
+        step: int | None = None,
+        *,
+        partial: bool = False,
+        resuming: bool = False,
+    ) -> Any:
         """Reads a checkpoint back into the structure of ``template``.
+
+        This is the one place where orbax and tensorstore read a checkpoint: every exception
+        they raise while reading becomes a one-line ``UserError``, and the noise of the reads a
+        failure abandons (absl and asyncio log records, unraisable errors, unawaited
+        coroutines) is dropped. A checkpoint whose files cannot be read (damaged, truncated, an
+        empty step folder left by a crash) is reported with the newest older one that can: the
+        choice of falling back stays the user's, since the run folder is never changed here.
 
         Args:
             template: A pytree like the saved one: real arrays (e.g. a freshly initialised state)
@@ -132,6 +157,8 @@ class Checkpoints:
             partial: Read only the leaves ``template`` has (leaves it sets to None, or leaves
                 out, are skipped): evaluation reads the parameters without the replay memory
                 and the env states, which may no longer fit a changed model.
+            resuming: Word the fallback for ``train --resume`` (move the unreadable step aside)
+                rather than for ``evaluate`` (``--step N``).
 
         Returns:
             The restored pytree.
@@ -152,34 +179,69 @@ class Checkpoints:
                 f"checkpoint step {step} not found in {self.directory} "
                 f"(available: {', '.join(map(str, steps))})"
             )
-        # Orbax's own message for a missing item folder talks about Composite arguments.
-        if not (self.directory / str(step) / _ITEM).is_dir():
-            raise UserError(
-                f"checkpoint {step} in {self.directory} cannot be restored: its data folder "
-                f"{_ITEM}/ is missing"
-            )
         abstract = jax.tree.map(_abstract_leaf, template)
-        # Before the restore, not after it fails: the abandoned reads can report while the
-        # failure is still unwinding through orbax.
-        _silence_abandoned_reads()
-        problem = None
-        try:
-            # Comparing against the stored metadata first names the leaf that differs, and keeps
-            # orbax from starting reads it would abandon.
-            metadata = self._manager.item_metadata(step)
-            if metadata is not None:
-                problem = _layout_problem(_stored_tree(metadata), template, partial=partial)
-            if problem is None and partial:
-                return self._restore_partial(step, abstract)
-            if problem is None:
-                return self._manager.restore(step, args=ocp.args.StandardRestore(abstract))
-        except (ValueError, KeyError, TypeError, IndexError, OSError) as err:
-            # JSON and tensorstore read errors are ValueErrors, missing files OSErrors, and a
-            # structure that does not match raises ValueError or KeyError.
-            raise UserError(
-                f"checkpoint {step} in {self.directory} cannot be restored: {_short_reason(err)}"
-            ) from err
+        restored, problem, damaged = self._read(step, template, abstract, partial)
+        if problem is None:
+            return restored
+        if damaged:
+            older = [s for s in steps if s < step]
+            problem += "; " + self._fallback(step, older, template, abstract, partial, resuming)
         raise UserError(f"checkpoint {step} in {self.directory} cannot be restored: {problem}")
+
+    def _read(
+        self, step: int, template: Any, abstract: Any, partial: bool
+    ) -> tuple[Any, str | None, bool]:
+        """``(restored, None, False)``, or ``(None, why not, damaged)``: ``damaged`` when the
+        files cannot be read, rather than holding another layout than ``template``'s."""
+        item = self.directory / str(step) / _ITEM
+        # Orbax's own message for a missing item folder talks about Composite arguments.
+        if not item.is_dir():
+            if not any((self.directory / str(step)).iterdir()):
+                return None, "its step folder is empty (a save that never finished)", True
+            return None, f"its data folder {_ITEM}/ is missing", True
+        with _quiet_reads() as quiet:
+            try:
+                # Comparing against the stored metadata first names the leaf that differs, and
+                # keeps orbax from starting reads it would abandon.
+                metadata = self._manager.item_metadata(step)
+                if metadata is not None:
+                    problem = _layout_problem(_stored_tree(metadata), template, partial=partial)
+                    if problem is not None:
+                        return None, problem, False
+                if partial:
+                    return self._restore_partial(step, abstract), None, False
+                restored = self._manager.restore(step, args=ocp.args.StandardRestore(abstract))
+                return restored, None, False
+            except Exception as err:  # noqa: BLE001 - orbax raises bare Exception too
+                # Anything orbax or tensorstore raise while reading is the checkpoint's fault:
+                # JSON and tensorstore read errors are ValueErrors, missing files OSErrors, a
+                # structure that does not match ValueError or KeyError, and some orbax paths
+                # raise a bare Exception.
+                quiet.failed()
+                return None, _short_reason(err), True
+
+    def _fallback(
+        self,
+        broken: int,
+        older: list[int],
+        template: Any,
+        abstract: Any,
+        partial: bool,
+        resuming: bool,
+    ) -> str:
+        """What the user can do instead: the newest of ``older`` that reads, or that none does."""
+        for step in reversed(older):
+            if self._read(step, template, abstract, partial)[1] is None:
+                if resuming:
+                    aside = self.directory / str(broken)
+                    return (
+                        f"the newest readable checkpoint is {step}: move {aside} out of the"
+                        f" run folder to resume from it"
+                    )
+                return f"the newest readable checkpoint is {step} (--step {step} reads it)"
+        if not older:
+            return "there is no older checkpoint"
+        return f"no older checkpoint ({', '.join(map(str, older))}) is readable either"
 
     def _restore_partial(self, step: int, abstract: Any) -> Any:
         # The standard handler restores whole trees only; the PyTree handler reads the same
@@ -269,9 +331,12 @@ def restore_state(
 
     With ``refill`` false, the parts the config leaves out of checkpoints stay None (evaluation
     needs only the parameters, and a fresh replay memory and env batch cost memory and a compile).
+
+    A checkpoint that cannot be read is a ``UserError`` worded for ``train --resume``: it names
+    the newest older checkpoint that reads, and the step folder to move aside to resume from it.
     """
     template = _lean(abstract, cfg)
-    restored = _fill_empty(ckpts.restore(_strip_empty(template), step), template)
+    restored = _fill_empty(ckpts.restore(_strip_empty(template), step, resuming=True), template)
     if not refill or (cfg.train.save_replay and cfg.train.save_env_state):
         return restored
     # The left-out parts come from a fresh init; its key is derived from the restored one, so a
@@ -363,16 +428,76 @@ def _layout_problem(stored: Any, template: Any, partial: bool = False) -> str | 
     return problems[0] + more
 
 
-def _silence_abandoned_reads() -> None:
-    """Drops the noise of the reads that a failed restore leaves behind.
+@contextlib.contextmanager
+def _quiet_absl():
+    """Keeps absl's (orbax's) Python-logging records off stderr inside the block."""
+    logger = logging.getLogger("absl")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
-    When one array of a checkpoint fails to read, orbax stops waiting and closes its event loop
-    while tensorstore is still reading the other arrays. Each of those reads then reports
-    ``RuntimeError('Event loop is closed')`` through ``sys.unraisablehook``, which prints a
-    traceback around the user's one-line error, even before orbax re-raises, so this is installed
-    before every restore. Only that exact error is dropped; anything else still reaches the
-    previous hook.
+
+class _quiet_reads(contextlib.AbstractContextManager):  # noqa: N801 - used as a function
+    """Keeps a checkpoint read's noise off stderr: the user gets one line, or none.
+
+    Orbax logs warnings and errors through absl (e.g. for a step folder without its metadata
+    file); those are dropped inside the block. When one array fails to read, orbax stops
+    waiting and closes its event loop while tensorstore is still reading the others; each of
+    those reads then reports later, as an asyncio "Task exception was never retrieved" log
+    record, an unawaited-coroutine warning, or ``RuntimeError('Event loop is closed')`` through
+    ``sys.unraisablehook``, some of them even before orbax re-raises. So the filters for those
+    are installed before the read, and after a failure (``failed``) the abandoned reads are
+    garbage-collected inside the block, where their reports are dropped; the asyncio filter and
+    the unraisable hook stay installed after it, since a straggler may be freed later.
     """
+
+    def __init__(self):
+        self._failed = False
+        self._absl = _quiet_absl()
+        self._warnings = warnings.catch_warnings()
+
+    def failed(self) -> None:
+        """Marks the read as failed: the block's end collects what it abandoned."""
+        self._failed = True
+
+    def __enter__(self) -> _quiet_reads:
+        _silence_abandoned_reads()
+        self._absl.__enter__()
+        self._warnings.__enter__()
+        warnings.filterwarnings("ignore", message="coroutine .* was never awaited")
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        try:
+            if self._failed:
+                gc.collect()
+        finally:
+            self._warnings.__exit__(*exc_info)
+            self._absl.__exit__(*exc_info)
+
+
+class _AbandonedReadFilter(logging.Filter):
+    """Drops asyncio's "Task exception was never retrieved" records for tensorstore reads that
+    a failed restore abandoned (their errors carry a ``tensorstore_spec``); passes all else."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        error = record.exc_info[1] if record.exc_info else None
+        abandoned = str(record.msg).startswith("Task exception was never retrieved")
+        return not (abandoned and error is not None and "tensorstore_spec" in str(error))
+
+
+def _silence_abandoned_reads() -> None:
+    """Installs, once, the asyncio log filter and the unraisable hook of ``_quiet_reads``.
+
+    The hook drops only ``RuntimeError('Event loop is closed')``; anything else still reaches
+    the previous hook.
+    """
+    asyncio_logger = logging.getLogger("asyncio")
+    if not any(isinstance(f, _AbandonedReadFilter) for f in asyncio_logger.filters):
+        asyncio_logger.addFilter(_AbandonedReadFilter())
     previous = sys.unraisablehook
     if getattr(previous, "_mjxwalk_silences_abandoned_reads", False):
         return
@@ -408,8 +533,15 @@ def _short_reason(err: BaseException) -> str:
         # "... tree structures do not match:" says which key only on the next line.
         text = f"{text} {lines[1]}"
     text = text.split(" [tensorstore_spec", 1)[0]
-    if not text:
-        text = type(err).__name__
-    if len(text) > _REASON_CHARS:
-        text = text[: _REASON_CHARS - 3] + "..."
-    return text
+    read = _TENSORSTORE_READ.match(text)
+    if read:
+        # 'CODE: Error opening "zarr" driver: Error reading "<array>/.zarray" in OCDBT database
+        # at local file "...": [Error reading ... of local file "...": ]<what went wrong>'
+        detail = _cut(re.split(r'local file "[^"]*": ', text)[-1], _REASON_CHARS // 2)
+        return f"{read['array']} cannot be read ({read['code']}: {detail})"
+    return _cut(text, _REASON_CHARS) if text else type(err).__name__
+
+
+def _cut(text: str, limit: int) -> str:
+    """``text``, or its first ``limit`` characters ending in "..." when it is longer."""
+    return text if len(text) <= limit else text[: limit - 3] + "..."

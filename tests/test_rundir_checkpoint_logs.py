@@ -369,6 +369,38 @@ def test_corrupted_checkpoint_is_a_user_error(tmp_path, damage):
     gc.collect()  # so orbax's leftovers are reported (and filtered) here, not in a later test
 
 
+@pytest.mark.parametrize("damage", [_corrupt_data_files, _empty_every_file])
+def test_an_unreadable_checkpoint_names_the_newest_readable_one(tmp_path, capfd, damage):
+    directory = tmp_path / "ckpt"
+    _saved(directory, steps=(1, 2, 3))
+    damage(directory / "3")
+    damage(directory / "2")
+    (directory / "4").mkdir()  # a save that never got past its folder
+    capfd.readouterr()
+    with Checkpoints(directory, read_only=True) as ckpt:
+        with pytest.raises(UserError) as excinfo:
+            ckpt.restore(_state(0))
+        assert _one_line_error(excinfo) == (
+            f"checkpoint 4 in {directory} cannot be restored: its step folder is empty (a save"
+            " that never finished); the newest readable checkpoint is 1 (--step 1 reads it)"
+        )
+        with pytest.raises(UserError) as excinfo:
+            ckpt.restore(_state(0), step=3, resuming=True)
+        message = _one_line_error(excinfo)
+        assert message.startswith(f"checkpoint 3 in {directory} cannot be restored: ")
+        assert message.endswith(
+            f"; the newest readable checkpoint is 1: move {directory / '3'} out of the run"
+            " folder to resume from it"
+        )
+        damage(directory / "1")
+        with pytest.raises(UserError) as excinfo:
+            ckpt.restore(_state(0), step=2)
+        assert _one_line_error(excinfo).endswith("; no older checkpoint (1) is readable either")
+    gc.collect()
+    # no absl warnings, asyncio records or tracebacks from the abandoned reads
+    assert capfd.readouterr().err == ""
+
+
 def test_reads_abandoned_by_a_failed_restore_stay_quiet(tmp_path, monkeypatch):
     # The abandoned reads report "Event loop is closed" while the failure is still inside orbax
     # (seen on CI), so the silencing must already be in place when the restore starts. Simulate
@@ -394,7 +426,9 @@ def test_reads_abandoned_by_a_failed_restore_stay_quiet(tmp_path, monkeypatch):
     with Checkpoints(directory) as ckpt, pytest.raises(UserError) as excinfo:
         monkeypatch.setattr(ckpt._manager, "restore", abandoned_reads_then_failure)
         ckpt.restore(_state(0))
-    assert _one_line_error(excinfo).endswith("cannot be restored: OUT_OF_RANGE: Error reading")
+    assert _one_line_error(excinfo).endswith(
+        "cannot be restored: OUT_OF_RANGE: Error reading; there is no older checkpoint"
+    )
     assert [str(u.exc_value) for u in reported] == ["something else"]
 
 

@@ -9,9 +9,7 @@ a damaged checkpoint or one that does not fit the config is a ``UserError``.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
-import logging
 from pathlib import Path
 
 import jax
@@ -55,18 +53,6 @@ class Policy:
     updates: int
 
 
-@contextlib.contextmanager
-def _quiet_absl():
-    """Keeps absl's (orbax's) Python-logging warnings off stderr inside the block."""
-    logger = logging.getLogger("absl")
-    level = logger.level
-    logger.setLevel(logging.ERROR)
-    try:
-        yield
-    finally:
-        logger.setLevel(level)
-
-
 def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
     """Restores checkpoint ``step`` (the latest when None) of a run into its config's state.
 
@@ -75,9 +61,7 @@ def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
             config's state (damaged files, or a config that changed since, e.g. other widths).
     """
     run = rundir.RunDir(Path(run_dir))
-    with _quiet_absl():
-        # orbax logs two warnings for every read-only manager, which is what evaluation wants
-        ckpts = checkpoint.Checkpoints(run.checkpoints_dir, read_only=True)
+    ckpts = checkpoint.Checkpoints(run.checkpoints_dir, read_only=True)
     with ckpts:
         steps = ckpts.all_steps()
         if not steps:
@@ -94,8 +78,7 @@ def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
         abstract = jax.eval_shape(trainer_.init, jax.random.PRNGKey(cfg.seed))
         # only the parameters and counters: no replay memory to read, and env states that a
         # changed model (other contact slots, say) would no longer fit
-        with _quiet_absl():  # the partial read opens a second read-only manager
-            state = checkpoint.restore_policy(ckpts, abstract, chosen)
+        state = checkpoint.restore_policy(ckpts, abstract, chosen)
     return Policy(trainer=trainer_, params=state.params, step=chosen, updates=int(state.updates))
 
 
