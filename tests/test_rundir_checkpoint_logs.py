@@ -6,6 +6,7 @@ import datetime
 import gc
 import io
 import json
+import logging
 import math
 import os
 import signal
@@ -370,13 +371,14 @@ def test_corrupted_checkpoint_is_a_user_error(tmp_path, damage):
 
 
 @pytest.mark.parametrize("damage", [_corrupt_data_files, _empty_every_file])
-def test_an_unreadable_checkpoint_names_the_newest_readable_one(tmp_path, capfd, damage):
+def test_an_unreadable_checkpoint_names_the_newest_readable_one(tmp_path, capfd, caplog, damage):
     directory = tmp_path / "ckpt"
     _saved(directory, steps=(1, 2, 3))
     damage(directory / "3")
     damage(directory / "2")
     (directory / "4").mkdir()  # a save that never got past its folder
     capfd.readouterr()
+    caplog.set_level(logging.DEBUG)
     with Checkpoints(directory, read_only=True) as ckpt:
         with pytest.raises(UserError) as excinfo:
             ckpt.restore(_state(0))
@@ -397,8 +399,11 @@ def test_an_unreadable_checkpoint_names_the_newest_readable_one(tmp_path, capfd,
             ckpt.restore(_state(0), step=2)
         assert _one_line_error(excinfo).endswith("; no older checkpoint (1) is readable either")
     gc.collect()
-    # no absl warnings, asyncio records or tracebacks from the abandoned reads
+    # no absl warnings, asyncio records or tracebacks from the abandoned reads (pytest takes
+    # log records from stderr to caplog)
     assert capfd.readouterr().err == ""
+    noise = [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert not noise, [(r.name, r.getMessage()) for r in noise]
 
 
 def test_reads_abandoned_by_a_failed_restore_stay_quiet(tmp_path, monkeypatch):
