@@ -120,8 +120,8 @@ def prepare(
     root = Path(path)
     if resume and overwrite:
         raise UserError("--resume and --overwrite cannot be used together")
+    check_writable(root, resume=resume, overwrite=overwrite)
     if resume:
-        _check_resumable(root)
         run = RunDir(root)
         if not run.config_path.is_file():
             raise UserError(
@@ -142,6 +142,49 @@ def prepare(
     run = RunDir(root)
     write_config(run, config_dict)
     return run
+
+
+def _writable(path: Path) -> bool:
+    """Whether this process may create and change entries in the folder ``path`` (or change
+    the file ``path``)."""
+    return os.access(path, os.W_OK | (os.X_OK if path.is_dir() else 0))
+
+
+def check_writable(root: str | Path, *, resume: bool, overwrite: bool = False) -> None:
+    """Refuses, before anything is made, a run folder that this process cannot write.
+
+    A new run needs the nearest existing folder above (or at) ``root`` to be a writable folder,
+    to make ``root`` in it, and with ``overwrite`` the parent of ``root``, to move it aside. A
+    resumed run needs ``root``, its ``checkpoints/`` and ``tb/`` folders and its log files to be
+    writable.
+
+    Raises:
+        UserError: ``cannot write to the folder ...``, naming what is in the way.
+    """
+    root = Path(root)
+    if resume:
+        _check_resumable(root)
+        run = RunDir(root)
+        needed = [root, run.checkpoints_dir, run.tb_dir, run.metrics_path, run.episodes_path]
+        for path in needed:
+            if path.exists() and not _writable(path):
+                what = "it" if path == root else f"its {path.relative_to(root).as_posix()}"
+                raise UserError(f"cannot write to the folder {root}: {what} is read-only")
+        return
+    if root.exists() and not root.is_dir():
+        return  # prepare says so: a run folder that is a file is no question of permissions
+    existing = root
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UserError(f"cannot write to the folder {root}: {existing} is a file")
+    if existing != root and not _writable(existing):
+        raise UserError(f"cannot write to the folder {root}: {existing} is read-only")
+    if overwrite and existing == root and not _writable(root.absolute().parent):
+        # --overwrite moves it aside
+        raise UserError(f"cannot write to the folder {root}: {root.parent} is read-only")
+    if existing == root and not _writable(root):
+        raise UserError(f"cannot write to the folder {root}: it is read-only")
 
 
 def _check_resumable(root: Path) -> None:

@@ -81,9 +81,10 @@ def config_path(name: str) -> Path:
     return path
 
 
-def load_config(args: argparse.Namespace, backend: str):
+def load_config(args: argparse.Namespace, backend: str, make_env=None):
     """The resolved config and the run folder, with every check done before anything is
-    written."""
+    written: the config, the run folder's permissions (at once), then whether the state fits
+    in memory (``check_memory``, which traces the trainer's init)."""
     if not parallel.is_writer():
         # another process of a multi-host run: the same config, and no writes
         if not args.run_dir:
@@ -92,13 +93,17 @@ def load_config(args: argparse.Namespace, backend: str):
             cfg = config_lib.from_dict(rundir.saved_config(args.run_dir), args.overrides)
         else:
             cfg = config_lib.load(config_path(args.config), args.overrides)
-        return config_lib.resolve(cfg, backend), rundir.RunDir(Path(args.run_dir))
+        cfg = config_lib.resolve(cfg, backend)
+        check_memory(cfg, make_env)
+        return cfg, rundir.RunDir(Path(args.run_dir))
     if args.resume:
         if not args.run_dir:
             raise UserError("--resume needs --run-dir, the run folder to continue")
+        rundir.check_writable(args.run_dir, resume=True)
         given = config_path(args.config) if args.config else None
         cfg = rundir.resumed_config(args.run_dir, args.overrides, given, backend)
         config_lib.derive(cfg, backend, parallel.device_count(cfg))  # the batch splits evenly
+        check_memory(cfg, make_env)
         return cfg, rundir.prepare(
             args.run_dir, resume=True, overwrite=False, config_dict=config_lib.to_dict(cfg)
         )
@@ -110,9 +115,22 @@ def load_config(args: argparse.Namespace, backend: str):
     config_lib.derive(cfg, backend, parallel.device_count(cfg))  # the batch splits evenly
     _check_demo_file(cfg)
     root = args.run_dir or rundir.default_run_dir(cfg.phase, cfg.seed)
+    rundir.check_writable(root, resume=False, overwrite=args.overwrite)
+    check_memory(cfg, make_env)
     return cfg, rundir.prepare(
         root, resume=False, overwrite=args.overwrite, config_dict=config_lib.to_dict(cfg)
     )
+
+
+def check_memory(cfg, make_env=None) -> None:
+    """Refuses a run whose state cannot fit in the devices' memory (``mjxwalk.memory``),
+    sized from the shapes of an unsharded trainer's init: nothing is compiled or allocated."""
+    # imported only now: the trainer's modules make device arrays, and --help needs none of it
+    from mjxwalk import memory, trainer
+
+    env = make_env(cfg) if make_env is not None else None
+    abstract = trainer.make_train(cfg, env).abstract_state(jax.random.PRNGKey(cfg.seed))
+    memory.check_fits(abstract, jax.devices()[: parallel.device_count(cfg)])
 
 
 def _check_demo_file(cfg) -> None:
@@ -131,7 +149,7 @@ def main(argv=None, make_env=None) -> int:
     # imported only now: its modules make device arrays, and --help needs none of it
     from mjxwalk import host_loop
 
-    cfg, run = load_config(args, jax.default_backend())
+    cfg, run = load_config(args, jax.default_backend(), make_env)
     return host_loop.train(cfg, run, resume=args.resume, make_env=make_env)
 
 
