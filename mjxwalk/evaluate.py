@@ -36,7 +36,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from collections.abc import Sequence
+from pathlib import Path
 
 from mjxwalk.cli import ArgumentParser, run_main
 from mjxwalk.errors import UserError
@@ -118,16 +120,58 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 
 def check_args(args: argparse.Namespace) -> None:
-    """The checks between flags, before anything is loaded.
+    """The checks between flags, and of the output paths, before anything is loaded.
 
     Raises:
-        UserError: A flag combination that cannot work.
+        UserError: A flag combination that cannot work, or an output that cannot be written.
     """
     if args.video_trial >= args.episodes:
         raise UserError(
             f"--video-trial {args.video_trial} is out of range: there are {args.episodes} trials"
             f" (0 to {args.episodes - 1})"
         )
+    for flag, path in (("--json", args.json), ("--video", args.video)):
+        if path is not None:
+            check_output_file(flag, Path(path))
+    if args.plots is not None:
+        check_output_folder("--plots", Path(args.plots))
+
+
+def _nearest_existing(path: Path) -> Path:
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def check_output_file(flag: str, path: Path) -> None:
+    """Refuses, before the evaluation, an output file that could not be written after it (its
+    missing folders are made then).
+
+    Raises:
+        UserError: ``path`` is a folder, is under a file, or cannot be written.
+    """
+    if path.is_dir():
+        raise UserError(f"{flag} {path} is a folder; give a file name")
+    existing = _nearest_existing(path.absolute())
+    if existing != path.absolute() and not existing.is_dir():
+        raise UserError(f"{flag} {path}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK):
+        raise UserError(f"{flag} {path}: cannot write to {existing}")
+
+
+def check_output_folder(flag: str, path: Path) -> None:
+    """Refuses, before the evaluation, an output folder that could not be made or written.
+
+    Raises:
+        UserError: ``path`` is a file, is under a file, or is read-only.
+    """
+    if path.exists() and not path.is_dir():
+        raise UserError(f"{flag} {path} is a file; give a folder (made when missing)")
+    existing = _nearest_existing(path.absolute())
+    if not existing.is_dir():
+        raise UserError(f"{flag} {path}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise UserError(f"{flag} {path}: cannot write to {existing}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -75,7 +75,7 @@ def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
         # Unsharded, on one device: a checkpoint holds whole arrays whatever the device count
         # it was written with, so any run's restores here.
         trainer_ = trainer.make_train(cfg, env)
-        abstract = jax.eval_shape(trainer_.init, jax.random.PRNGKey(cfg.seed))
+        abstract = trainer_.abstract_state(jax.random.PRNGKey(cfg.seed))  # no mesh: unsharded
         # only the parameters and counters: no replay memory to read, and env states that a
         # changed model (other contact slots, say) would no longer fit
         state = checkpoint.restore_policy(ckpts, abstract, chosen)
