@@ -537,7 +537,9 @@ def _short_reason(err: BaseException) -> str:
     if read:
         # 'CODE: Error opening "zarr" driver: Error reading "<array>/.zarray" in OCDBT database
         # at local file "...": [Error reading ... of local file "...": ]<what went wrong>'
-        detail = _cut(re.split(r'local file "[^"]*": ', text)[-1], _REASON_CHARS // 2)
+        detail = re.split(r'local file "[^"]*": ', text)[-1]
+        # its first clause: "Error decoding b-tree node", not the bytes it expected
+        detail = _cut(re.split(r"[:;] ", detail, maxsplit=1)[0], _REASON_CHARS // 2)
         return f"{read['array']} cannot be read ({read['code']}: {detail})"
     return _cut(text, _REASON_CHARS) if text else type(err).__name__
 
