@@ -6,7 +6,10 @@ The command line of the training run: it validates the config and prepares the r
 progress and writes ``metrics.jsonl``, ``episodes.jsonl``, TensorBoard events and orbax
 checkpoints. Reaching ``train.total_updates``, Ctrl-C or SIGTERM saves a checkpoint and exits 0;
 ``--resume`` continues from the latest one (``mjxwalk.rundir.resumed_config`` says what may
-change).
+change). When the latest cannot be read (damaged files, or the empty step folder of a save cut
+short), ``--resume`` stops with one line naming the newest checkpoint that reads; it never falls
+back on its own, since that would drop the training after it without asking: move the broken
+``checkpoints/N`` aside and resume again.
 
 Run folder (``--run-dir``, default ``runs/<phase>-s<seed>-<time>``)::
 

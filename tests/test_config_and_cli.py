@@ -132,3 +132,34 @@ def test_bare_config_names_resolve_against_configs():
     assert config_path("low_level.yaml") == REPO / "configs" / "low_level.yaml"
     assert config_path("low_level") == REPO / "configs" / "low_level.yaml"
     assert config_path("nowhere/low_level.yaml").as_posix() == "nowhere/low_level.yaml"
+
+
+@pytest.mark.parametrize("command", ["train", "evaluate", "demos"])
+def test_help_is_plain_text(command, capsys):
+    import importlib
+
+    module = importlib.import_module(f"mjxwalk.{command}")
+    with pytest.raises(SystemExit) as caught:
+        module.parse_args(["--help"])
+    assert caught.value.code == 0
+    text = capsys.readouterr().out
+    assert f"python -m mjxwalk.{command}" in text or command == "demos"
+    assert "``" not in text and "`" not in text, text
+
+
+def test_train_help_shows_that_config_is_required_unless_resuming(capsys):
+    from mjxwalk import train
+
+    with pytest.raises(SystemExit):
+        train.parse_args(["--help"])
+    usage = capsys.readouterr().out.split("\n\n")[0].splitlines()
+    assert usage[0].startswith("usage: mjxwalk.train --config FILE ")  # not [--config FILE]
+    assert usage[1].strip().startswith("mjxwalk.train --resume --run-dir DIR ")
+
+
+def test_plain_drops_rest_quotes_only():
+    from mjxwalk.cli import plain
+
+    assert plain("``python -m x``: see `mjxwalk.plots`, 10**23") == (
+        "python -m x: see mjxwalk.plots, 10**23"
+    )

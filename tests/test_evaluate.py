@@ -550,3 +550,40 @@ def test_step_traced_is_step_plus_the_poses_in_between(low_env):
     for bad in (3, 0, 101):
         with pytest.raises(ValueError, match="must divide"):
             env.step_traced(state, action, bad)
+
+
+def test_a_gl_error_keeps_its_first_sentence_whole():
+    from mjxwalk import render
+
+    pyopengl = (
+        "Attempt to call an undefined function OSMesaCreateContextExt: the library it belongs"
+        " to was not found on this machine. Check bool(OSMesaCreateContextExt) before calling"
+    )
+    assert render.first_sentence(pyopengl) == (
+        "Attempt to call an undefined function OSMesaCreateContextExt: the library it belongs"
+        " to was not found on this machine"
+    )
+    assert render.first_sentence("word " * 50, limit=20) == "word word word word..."
+    assert render.first_sentence("\n\n") == "(no message)"
+
+
+def test_every_plot_panel_has_a_y_label_and_reward_fall_is_explained(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    saved = []
+    monkeypatch.setattr(Figure, "savefig", lambda fig, path: saved.append(fig))
+    metrics = [
+        {"update": u, "goal_rate": 0.1, "loss": 1.0, "q_mean": 2.0, "reward/fall": 0.2}
+        for u in (2, 4)
+    ]
+    episodes = [{"actions": 3, "return": 1.0, "fell": True}]
+    plots.plot_trials(episodes, tmp_path / "t.png")
+    plots.plot_training(metrics, tmp_path / "a.png")
+    plots.plot_reward_terms(metrics, tmp_path / "r.png")
+    plots.plot_figure14_chunks(metrics, tmp_path / "f.png")
+    axes = [ax for fig in saved for ax in fig.axes if ax.get_visible()]
+    assert len(axes) == 2 + 3 + 1 + 3
+    assert all(ax.get_ylabel() for ax in axes), [ax.get_title() for ax in axes]
+    assert saved[0].axes[1].get_xlabel().startswith("training episode")
+    (fall,) = [ax for ax in saved[2].axes if ax.get_title().startswith("reward/fall")]
+    assert "steps that fell" in fall.get_title() and fall.get_ylabel() == "share of steps"
