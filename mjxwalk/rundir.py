@@ -120,9 +120,8 @@ def prepare(
     root = Path(path)
     if resume and overwrite:
         raise UserError("--resume and --overwrite cannot be used together")
+    check_writable(root, resume=resume, overwrite=overwrite)
     if resume:
-        if not root.is_dir():
-            raise UserError(f"cannot resume {root}: no such folder")
         run = RunDir(root)
         if not run.config_path.is_file():
             raise UserError(
@@ -143,6 +142,57 @@ def prepare(
     run = RunDir(root)
     write_config(run, config_dict)
     return run
+
+
+def _writable(path: Path) -> bool:
+    """Whether this process may create and change entries in the folder ``path`` (or change
+    the file ``path``)."""
+    return os.access(path, os.W_OK | (os.X_OK if path.is_dir() else 0))
+
+
+def check_writable(root: str | Path, *, resume: bool, overwrite: bool = False) -> None:
+    """Refuses, before anything is made, a run folder that this process cannot write.
+
+    A new run needs the nearest existing folder above (or at) ``root`` to be a writable folder,
+    to make ``root`` in it, and with ``overwrite`` the parent of ``root``, to move it aside. A
+    resumed run needs ``root``, its ``checkpoints/`` and ``tb/`` folders and its log files to be
+    writable.
+
+    Raises:
+        UserError: ``cannot write to the folder ...``, naming what is in the way.
+    """
+    root = Path(root)
+    if resume:
+        _check_resumable(root)
+        run = RunDir(root)
+        needed = [root, run.checkpoints_dir, run.tb_dir, run.metrics_path, run.episodes_path]
+        for path in needed:
+            if path.exists() and not _writable(path):
+                what = "it" if path == root else f"its {path.relative_to(root).as_posix()}"
+                raise UserError(f"cannot write to the folder {root}: {what} is read-only")
+        return
+    if root.exists() and not root.is_dir():
+        return  # prepare says so: a run folder that is a file is no question of permissions
+    existing = root
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UserError(f"cannot write to the folder {root}: {existing} is a file")
+    if existing != root and not _writable(existing):
+        raise UserError(f"cannot write to the folder {root}: {existing} is read-only")
+    if overwrite and existing == root and not _writable(root.absolute().parent):
+        # --overwrite moves it aside
+        raise UserError(f"cannot write to the folder {root}: {root.parent} is read-only")
+    if existing == root and not _writable(root):
+        raise UserError(f"cannot write to the folder {root}: it is read-only")
+
+
+def _check_resumable(root: Path) -> None:
+    """Refuses a ``--resume`` folder that is missing or is a file."""
+    if root.exists() and not root.is_dir():
+        raise UserError(f"cannot resume {root}: it is a file, not a run folder")
+    if not root.is_dir():
+        raise UserError(f"cannot resume {root}: no such folder")
 
 
 def _aside_name(root: Path, now: datetime.datetime) -> Path:
@@ -207,8 +257,7 @@ def resumed_config(
         UserError: No such folder, or a change the rules refuse.
         ConfigError: The saved or given config is not valid.
     """
-    if not Path(run_dir).is_dir():
-        raise UserError(f"cannot resume {run_dir}: no such folder")
+    _check_resumable(Path(run_dir))
     saved = saved_config(run_dir)
     for assignment in overrides:
         key = assignment.split("=", 1)[0].strip()

@@ -6,6 +6,7 @@ import datetime
 import gc
 import io
 import json
+import logging
 import math
 import os
 import signal
@@ -369,6 +370,42 @@ def test_corrupted_checkpoint_is_a_user_error(tmp_path, damage):
     gc.collect()  # so orbax's leftovers are reported (and filtered) here, not in a later test
 
 
+@pytest.mark.parametrize("damage", [_corrupt_data_files, _empty_every_file])
+def test_an_unreadable_checkpoint_names_the_newest_readable_one(tmp_path, capfd, caplog, damage):
+    directory = tmp_path / "ckpt"
+    _saved(directory, steps=(1, 2, 3))
+    damage(directory / "3")
+    damage(directory / "2")
+    (directory / "4").mkdir()  # a save that never got past its folder
+    capfd.readouterr()
+    caplog.set_level(logging.DEBUG)
+    with Checkpoints(directory, read_only=True) as ckpt:
+        with pytest.raises(UserError) as excinfo:
+            ckpt.restore(_state(0))
+        assert _one_line_error(excinfo) == (
+            f"checkpoint 4 in {directory} cannot be restored: its step folder is empty (a save"
+            " that never finished); the newest readable checkpoint is 1 (--step 1 reads it)"
+        )
+        with pytest.raises(UserError) as excinfo:
+            ckpt.restore(_state(0), step=3, resuming=True)
+        message = _one_line_error(excinfo)
+        assert message.startswith(f"checkpoint 3 in {directory} cannot be restored: ")
+        assert message.endswith(
+            f"; the newest readable checkpoint is 1: move {directory / '3'} out of the run"
+            " folder to resume from it"
+        )
+        damage(directory / "1")
+        with pytest.raises(UserError) as excinfo:
+            ckpt.restore(_state(0), step=2)
+        assert _one_line_error(excinfo).endswith("; no older checkpoint (1) is readable either")
+    gc.collect()
+    # no absl warnings, asyncio records or tracebacks from the abandoned reads (pytest takes
+    # log records from stderr to caplog)
+    assert capfd.readouterr().err == ""
+    noise = [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert not noise, [(r.name, r.getMessage()) for r in noise]
+
+
 def test_reads_abandoned_by_a_failed_restore_stay_quiet(tmp_path, monkeypatch):
     # The abandoned reads report "Event loop is closed" while the failure is still inside orbax
     # (seen on CI), so the silencing must already be in place when the restore starts. Simulate
@@ -394,7 +431,9 @@ def test_reads_abandoned_by_a_failed_restore_stay_quiet(tmp_path, monkeypatch):
     with Checkpoints(directory) as ckpt, pytest.raises(UserError) as excinfo:
         monkeypatch.setattr(ckpt._manager, "restore", abandoned_reads_then_failure)
         ckpt.restore(_state(0))
-    assert _one_line_error(excinfo).endswith("cannot be restored: OUT_OF_RANGE: Error reading")
+    assert _one_line_error(excinfo).endswith(
+        "cannot be restored: OUT_OF_RANGE: Error reading; there is no older checkpoint"
+    )
     assert [str(u.exc_value) for u in reported] == ["something else"]
 
 
@@ -627,7 +666,7 @@ def test_stop_signal_sets_the_flag_and_restores_handlers(capfd):
         os.kill(os.getpid(), signal.SIGTERM)  # a repeated SIGTERM changes nothing
         time.sleep(0.05)
     assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
-    assert "SIGTERM: stopping after the current update" in capfd.readouterr().err
+    assert "SIGTERM: stopping after the current chunk of updates" in capfd.readouterr().err
 
 
 def test_second_ctrl_c_raises():
