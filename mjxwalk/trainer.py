@@ -77,7 +77,9 @@ class TrainState:
     iterations: jax.Array  # int32: batched env steps taken
     env_steps: jax.Array  # uint32 (2,): (high, low) words of agent steps summed over envs
     episodes: jax.Array  # uint32 (2,): finished episodes, as a 64-bit count
-    skipped_updates: jax.Array  # int32: updates dropped for a non-finite loss or gradient
+    # int32: updates dropped for a non-finite loss or gradient, or because they would have left a
+    # parameter or optimiser-state entry non-finite
+    skipped_updates: jax.Array
     coverage: jax.Array  # uint8 (3**15,) at the low level: 1 for each action taken at least once
     # every env's last agent.n_step transitions (mjxwalk.agent.nstep); None for one-step returns
     window: nstep.Window | None = None
@@ -108,6 +110,17 @@ def add_u64(counter: jax.Array, amount: jax.Array) -> jax.Array:
     low = counter[1] + amount.astype(jnp.uint32)
     carry = (low < counter[1]).astype(jnp.uint32)
     return jnp.stack([counter[0] + carry, low])
+
+
+def all_finite(tree) -> jax.Array:
+    """bool (): whether every floating-point leaf of ``tree`` is finite. Integer leaves (an
+    optimiser's step count) always are, so they are not looked at."""
+    checks = [
+        jnp.all(jnp.isfinite(x))
+        for x in jax.tree.leaves(tree)
+        if jnp.issubdtype(jnp.result_type(x), jnp.inexact)
+    ]
+    return jnp.all(jnp.stack(checks)) if checks else jnp.bool_(True)
 
 
 def u64_value(counter) -> int:
@@ -354,8 +367,8 @@ class Trainer:
 
     def update_step(self, params, opt_state, target_params, batch: Transition, key: jax.Array):
         """One TD update on a minibatch (Eq. 5-7). Returns the new params and optimiser state
-        (unchanged, with ``skipped`` True, when the loss or a gradient is not finite) and the
-        loss metrics."""
+        (unchanged, with ``skipped`` True, when the loss, a gradient, or a new parameter or
+        optimiser-state entry is not finite) and the loss metrics."""
         a = self.cfg.agent
         # max over a' of Q(s', a'), approximated by the same greedy builder the agent acts with
         if a.double_q:
@@ -382,12 +395,15 @@ class Trainer:
             )
 
         (cost, aux), grads = jax.value_and_grad(cost_fn, has_aux=True)(params)
-        finite = jnp.isfinite(cost) & jnp.all(
-            jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)])
-        )
+        finite = jnp.isfinite(cost) & all_finite(grads)
         grads = jax.tree.map(lambda g: jnp.where(finite, g, 0.0), grads)
         deltas, new_opt = self.optimizer.update(grads, opt_state, params)
         new_params = optax.apply_updates(params, deltas)
+        # A finite loss and gradient can still overflow in the step itself (a huge learning rate
+        # times a gradient, or Adam squaring a large one), which would leave every later update
+        # non-finite too: judge what the update would leave as well. One isfinite pass over the
+        # parameters and the optimiser state, small beside the network's forward and backward.
+        finite = finite & all_finite(new_params) & all_finite(new_opt)
         keep = lambda new, old: jax.tree.map(lambda n, o: jnp.where(finite, n, o), new, old)  # noqa: E731
         aux = {**aux, "cost": cost}
         return keep(new_params, params), keep(new_opt, opt_state), ~finite, aux
@@ -537,6 +553,7 @@ __all__ = [
     "Trainer",
     "Transition",
     "add_u64",
+    "all_finite",
     "make_train",
     "u64_value",
 ]

@@ -18,9 +18,16 @@ parameters stay fixed within the chunk, so their actions and keys do not depend 
 the memory must hold *clean*'s transitions minus env ``K``'s first, and the parameters must
 differ (the missing transition did matter, so the equality with *marked* is not trivially true).
 
-Measured on the 2-core CPU (shared with other runs, load 3 to 7): with the persistent
-compilation cache empty, 184 s (the compiles of ``init`` and of the 64-env chunk, most of it);
-with it warm, about 45 s (tracing and loading the two programs 30 s, each chunk run 3 s).
+``test_an_update_that_would_make_a_parameter_non_finite_is_skipped_and_counted``: the toy
+``PointEnv`` with plain SGD at a learning rate of 1e38 (finite in float32) and a memory of
+transitions whose reward is 1e6: the loss (about 1e12) and the gradient are finite, but
+1e38 times the gradient is not. Before the guard checked the new parameters, such an update was
+taken (``skipped`` False) and left parameters of +-inf.
+
+Measured on the 2-core CPU (shared with other runs, load 3 to 7). The NaN test: with the
+persistent compilation cache empty, 184 s (the compiles of ``init`` and of the 64-env chunk, most
+of it); with it warm, about 60 s (tracing and loading the two programs 30 s or more, each chunk
+run 3 s). The update test: 34 s cold (three small programs of the toy env), 3 s warm.
 """
 
 from __future__ import annotations
@@ -37,7 +44,10 @@ from mjxwalk import config as config_lib
 from mjxwalk import trainer as trainer_lib
 from mjxwalk.env import low_level
 
-from .conftest import TINY_CONFIG
+from .conftest import REPO, TINY_CONFIG
+from .testing_envs import PointEnv
+
+TINY_HIGH = REPO / "tests" / "data" / "tiny_high.yaml"
 
 NUM_ENVS = 64
 K = 37  # the faulty env: any one will do; not the first or last, so slicing mistakes show
@@ -175,3 +185,50 @@ def test_a_nan_env_restarts_alone_and_stays_out_of_the_memory(three_runs):
         assert _same_bits(getattr(nan, counter), getattr(marked, counter)), counter
     # and the one transition mattered: with it, clean learned other parameters
     assert not _same_bits(nan.params, clean.params)
+
+
+def test_an_update_that_would_make_a_parameter_non_finite_is_skipped_and_counted():
+    cfg = config_lib.load(
+        TINY_HIGH,
+        [
+            "agent.optimizer=sgd",
+            "agent.learning_rate=1.0e38",
+            "steps.explorer=epsilon",  # annealing reads the step-level state PointEnv lacks
+        ],
+    )
+    cfg = config_lib.resolve(cfg, "cpu")
+    assert cfg.agent.grad_clip == 0  # a clip would bound the step
+    trainer = trainer_lib.make_train(cfg, PointEnv(cfg))
+    start = jax.jit(trainer.init)(jax.random.PRNGKey(cfg.seed))
+    # a full memory of start-state transitions with a reward of 1e6: a large, finite TD error
+    n = start.replay.capacity
+    memory = start.replay.storage.replace(
+        obs=jnp.tile(start.env.obs[:1], (n, 1)),
+        next_obs=jnp.tile(start.env.obs[-1:], (n, 1)),
+        action=jnp.arange(n, dtype=start.replay.storage.action.dtype) % 6,
+        reward=jnp.full(n, 1e6, jnp.float32),
+    )
+    full = jnp.full_like(start.replay.group_size, n // start.replay.groups)
+    start = start.replace(replay=start.replay.replace(storage=memory, group_size=full))
+
+    # one update on these rows: the loss is finite, so only the check of the new parameters
+    # can stop it
+    batch = jax.tree.map(lambda x: x[: cfg.train.minibatch], memory)
+    step = jax.jit(trainer.update_step)
+    params, opt, skipped, aux = step(
+        start.params, start.opt_state, start.target_params, batch, jax.random.PRNGKey(1)
+    )
+    assert np.isfinite(float(aux["cost"])) and float(aux["cost"]) > 1e11
+    assert bool(skipped)
+    assert _same_bits(params, start.params) and _same_bits(opt, start.opt_state)
+
+    # a chunk: every update skipped, each one counted, the parameters as they were
+    state, out = jax.jit(trainer.chunk)(start)
+    m = trainer.summarise(out)
+    updates = cfg.train.iterations_per_chunk * cfg.train.updates_per_iteration
+    assert (m["chunk_updates"], m["skipped_updates_chunk"]) == (0, updates)
+    assert (int(state.updates), int(state.skipped_updates)) == (0, updates)
+    assert m["loss"] is None  # no update taken, so no mean loss
+    for part in ("params", "target_params", "acting_params", "opt_state"):
+        assert _same_bits(getattr(state, part), getattr(start, part)), part
+    assert _all_finite(state.params)
