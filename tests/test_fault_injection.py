@@ -45,7 +45,7 @@ from mjxwalk import trainer as trainer_lib
 from mjxwalk.env import low_level
 
 from .conftest import REPO, TINY_CONFIG
-from .testing_envs import PointEnv
+from .testing_envs import NUM_ACTIONS, PointEnv
 
 TINY_HIGH = REPO / "tests" / "data" / "tiny_high.yaml"
 
@@ -205,7 +205,7 @@ def test_an_update_that_would_make_a_parameter_non_finite_is_skipped_and_counted
     memory = start.replay.storage.replace(
         obs=jnp.tile(start.env.obs[:1], (n, 1)),
         next_obs=jnp.tile(start.env.obs[-1:], (n, 1)),
-        action=jnp.arange(n, dtype=start.replay.storage.action.dtype) % 6,
+        action=jnp.arange(n, dtype=start.replay.storage.action.dtype) % NUM_ACTIONS,
         reward=jnp.full(n, 1e6, jnp.float32),
     )
     full = jnp.full_like(start.replay.group_size, n // start.replay.groups)
