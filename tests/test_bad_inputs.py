@@ -249,6 +249,28 @@ CLI_CASES = [
         _tiny("shaping.enabled=true", "shaping.demo_file=no/such/demos.npz"),
         "config.shaping.demo_file: demonstration file no/such/demos.npz does not exist",
     ),
+    # these five ran as subprocesses in test_config_and_cli (about 9 s each on the CI CPU); the
+    # whole message is checked, as it was there
+    (
+        "no-config-file",
+        lambda tmp: ["--config", "no/such.yaml"],
+        "config file not found: no/such.yaml",
+    ),
+    ("num-envs", _tiny("env.num_envs=-2"), "config.env.num_envs must be >= 1 or 'auto', got -2"),
+    (
+        "unknown-key",
+        _tiny("agent.widths=3"),
+        "unknown key config.agent.widths (known: acting_refresh, activation, double_q, gamma,"
+        " grad_clip, hidden, l1, l2, layer_norm, learning_rate, n_step, optimizer,"
+        " target_refresh, value)",
+    ),
+    ("int-as-word", _tiny("train.minibatch=big"), "config.train.minibatch must be int, got 'big'"),
+    (
+        "negative-rate",
+        _tiny("agent.learning_rate=-1"),
+        "config.agent.learning_rate must be > 0, got -1.0",
+    ),
+    ("resume-nothing", lambda tmp: ["--resume"], "cannot resume {tmp}/run: no such folder"),
 ]
 
 

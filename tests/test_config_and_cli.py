@@ -89,39 +89,15 @@ def test_bad_files(tmp_path):
         config_lib.load(listed)
 
 
-@pytest.mark.parametrize(
-    ("args", "message"),
-    [
-        (["--config", "no/such.yaml"], "mjxwalk.train: error: config file not found: no/such.yaml"),
-        (
-            ["--config", str(TINY_CONFIG), "--set", "env.num_envs=-2"],
-            "mjxwalk.train: error: config.env.num_envs must be >= 1 or 'auto', got -2",
-        ),
-        (
-            ["--config", str(TINY_CONFIG), "--set", "agent.widths=3"],
-            "mjxwalk.train: error: unknown key config.agent.widths (known: acting_refresh,"
-            " activation, double_q, gamma, grad_clip, hidden, l1, l2, layer_norm, learning_rate,"
-            " n_step, optimizer, target_refresh, value)",
-        ),
-        (
-            ["--config", str(TINY_CONFIG), "--set", "train.minibatch=big"],
-            "mjxwalk.train: error: config.train.minibatch must be int, got 'big'",
-        ),
-        (
-            ["--config", str(TINY_CONFIG), "--set", "agent.learning_rate=-1"],
-            "mjxwalk.train: error: config.agent.learning_rate must be > 0, got -1.0",
-        ),
-        (
-            ["--resume"],
-            "mjxwalk.train: error: cannot resume {run}: no such folder",
-        ),
-    ],
-)
-def test_train_cli_bad_input_is_one_line_exit_2_and_no_run_folder(tmp_path, args, message):
+def test_train_cli_bad_input_in_a_real_process_is_one_line_exit_2_and_no_run_folder(tmp_path):
+    """One case through a real ``python -m mjxwalk.train``: the exit status and stderr as a shell
+    sees them. Every other bad input is checked in-process (``tests/test_bad_inputs.py``)."""
     run_dir = tmp_path / "run"
-    result = run_python("-m", "mjxwalk.train", *args, "--run-dir", str(run_dir))
+    result = run_python(
+        "-m", "mjxwalk.train", "--config", "no/such.yaml", "--run-dir", str(run_dir)
+    )
     assert result.returncode == 2
-    assert result.stderr.strip() == message.format(run=run_dir)
+    assert result.stderr.strip() == "mjxwalk.train: error: config file not found: no/such.yaml"
     assert "Traceback" not in result.stderr
     assert not run_dir.exists()
 
