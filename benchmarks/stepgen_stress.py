@@ -25,6 +25,7 @@ same whatever ``--sequences`` is.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import platform
 import sys
@@ -54,8 +55,9 @@ DEFAULT_CONFIG = REPO / "configs" / "high_level.yaml"
 def make_stress(env: StepLevelEnv):
     """``(start, act)``: pure, unbatched functions of one sequence.
 
-    ``start(key) -> (data, last_action, key)``; ``act(data, last_action, key) -> (data, action,
-    fell, fell_mid, key)`` runs one random allowed action to its end."""
+    ``start(key) -> (data, last_action, key)``; ``act(data, last_action, key, gains) -> (data,
+    action, fell, fell_mid, key)`` runs one random allowed action to its end under the feedback
+    gains ``gains`` (a ``stepgen.BalanceGains``, traced, so variants share one program)."""
     cfg = env.config.env
     cos_tilt = jnp.cos(jnp.radians(cfg.fall_tilt_deg))
 
@@ -63,14 +65,14 @@ def make_stress(env: StepLevelEnv):
         key, data, _, _ = env.scene.start(key)
         return data, jnp.int32(macro.NO_ACTION), key
 
-    def act(data, last_action, key):
+    def act(data, last_action, key, gains):
         key, pick = jax.random.split(key)
         allowed = ~macro.dangerous_mask(last_action)
         action = jax.random.choice(pick, macro.NUM_ACTIONS, p=allowed / jnp.sum(allowed)).astype(
             jnp.int32
         )
         data, trace = stepgen.rollout_action(
-            env.mjx_model, env.gait, env.gains, env.bodies, data, action, env.substeps
+            env.mjx_model, env.gait, gains, env.bodies, data, action, env.substeps
         )
         data = mjx.forward(env.mjx_model, data)
         features = env.scene.measure(data, jnp.zeros(2))
@@ -87,33 +89,58 @@ def sequence_keys(seed: int, indices) -> jax.Array:
     return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(indices, jnp.uint32))
 
 
+def parse_variant(text: str, base: stepgen.BalanceGains) -> stepgen.BalanceGains:
+    """``base`` with the ``name=value`` pairs of ``text`` (comma-separated; ``base``: none)."""
+    if text.strip() in ("", "base"):
+        return base
+    changes = {}
+    for pair in text.split(","):
+        name, sep, value = pair.partition("=")
+        name = name.strip()
+        if not sep or name not in {f.name for f in dataclasses.fields(base)}:
+            raise SystemExit(f"stepgen_stress: --variant {text!r}: {pair!r} is not GAIN=VALUE")
+        changes[name] = float(value)
+    return dataclasses.replace(base, **changes)
+
+
 def run(
-    cfg: config_lib.Config, indices, length: int, seed: int, log=print, env=None
-) -> dict[str, np.ndarray]:
-    """Runs the sequences ``indices``; per position (length, N) arrays ``action``, ``fell``,
-    ``fell_mid`` and ``alive`` (the sequence had not fallen before this action)."""
+    cfg: config_lib.Config,
+    indices,
+    length: int,
+    seed: int,
+    gains: list[stepgen.BalanceGains] | None = None,
+    log=print,
+    env=None,
+) -> list[dict[str, np.ndarray]]:
+    """Runs the sequences ``indices`` under each of ``gains`` (default: the env's), all in one
+    batch; the same starts and action draws for every variant. Per variant, per position
+    (length, N) arrays ``action``, ``fell``, ``fell_mid`` and ``alive`` (the sequence had not
+    fallen before this action)."""
     env = env or StepLevelEnv(cfg)
+    gains = gains or [env.gains]
     start, act = make_stress(env)
-    data, last, keys = jax.jit(jax.vmap(start))(sequence_keys(seed, indices))
+    n, v = len(indices), len(gains)
+    keys = jnp.tile(sequence_keys(seed, indices), (v, 1))
+    batch_gains = jax.tree.map(lambda *g: jnp.repeat(jnp.asarray(g, jnp.float32), n), *gains)
+    data, last, keys = jax.jit(jax.vmap(start))(keys)
     step = jax.jit(jax.vmap(act))
-    n = len(indices)
-    alive = np.ones(n, bool)
-    out = {name: np.zeros((length, n), bool) for name in ("fell", "fell_mid", "alive")}
-    out["action"] = np.zeros((length, n), np.int32)
+    alive = np.ones(n * v, bool)
+    out = {name: np.zeros((length, n * v), bool) for name in ("fell", "fell_mid", "alive")}
+    out["action"] = np.zeros((length, n * v), np.int32)
     began = time.monotonic()
     for position in range(length):
-        data, last, fell, fell_mid, keys = step(data, last, keys)
+        data, last, fell, fell_mid, keys = step(data, last, keys, batch_gains)
         out["action"][position] = np.asarray(last)
         out["alive"][position] = alive
         out["fell"][position] = np.asarray(fell) & alive
         out["fell_mid"][position] = np.asarray(fell_mid) & alive
         alive = alive & ~out["fell"][position]
+        up = ", ".join(f"{int(alive[i * n : (i + 1) * n].sum())}" for i in range(v))
         log(
-            f"action {position + 1}/{length}: {int(alive.sum())}/{n} up,"
-            f" {time.monotonic() - began:.0f} s",
+            f"action {position + 1}/{length}: {up} of {n} up, {time.monotonic() - began:.0f} s",
             flush=True,
         )
-    return out
+    return [{k: a[:, i * n : (i + 1) * n] for k, a in out.items()} for i in range(v)]
 
 
 def per_10k(falls: int, actions: int) -> float | None:
@@ -201,6 +228,12 @@ def main(argv=None) -> int:
     parser.add_argument("--length", type=int, default=50, help="L: actions per sequence")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--replay", type=int, action="append", help="only these sequence indices")
+    parser.add_argument(
+        "--variant",
+        action="append",
+        help="feedback gains to run beside the others, e.g. 'com_kd=0.6' or 'base' (default:"
+        " the env's alone); every variant gets the same sequences",
+    )
     parser.add_argument("--json", help="write the summary here")
     args = parser.parse_args(argv)
     if args.sequences < 1 or args.length < 1:
@@ -209,12 +242,18 @@ def main(argv=None) -> int:
     cfg = config_lib.load(Path(args.config), args.set)
     if cfg.phase != "high_level":
         parser.error(f"--config must be a high-level config, not phase {cfg.phase}")
+    env = StepLevelEnv(cfg)
+    names = args.variant or ["base"]
+    gains = [parse_variant(name, env.gains) for name in names]
     indices = args.replay or list(range(args.sequences))
     began = time.monotonic()
-    out = run(cfg, indices, args.length, args.seed)
+    outs = run(cfg, indices, args.length, args.seed, gains, env=env)
     seconds = time.monotonic() - began
-    summary = summarise(out, indices)
-    print(format_summary(summary))
+    variants = []
+    for name, g, out in zip(names, gains, outs, strict=True):
+        summary = summarise(out, indices)
+        print(f"variant {name}:\n{format_summary(summary)}")
+        variants.append({"variant": name, "gains": dataclasses.asdict(g), **summary})
     if args.json:
         report = {
             "device": jax.devices()[0].device_kind,
@@ -227,7 +266,7 @@ def main(argv=None) -> int:
             "joint_noise": cfg.sim.joint_noise,
             "seed": args.seed,
             "seconds_with_compile": seconds,
-            **summary,
+            "variants": variants,
         }
         Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
     return 0

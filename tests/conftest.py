@@ -24,6 +24,17 @@ os.environ[CACHE_ENV] = str(_cache)  # inherited by subprocesses
 os.environ["JAX_COMPILATION_CACHE_DIR"] = str(_cache)
 
 
+#: Test files that share a session fixture too costly to build twice (``runs`` trains three CLI
+#: runs): pytest-xdist runs each group on one worker. Every other file is a group of its own.
+SHARED_WORKER = {"test_evaluate.py": "runs", "test_trainer.py": "runs"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group(SHARED_WORKER.get(name, name)))
+
+
 @pytest.fixture(scope="session")
 def tiny_config() -> config_lib.Config:
     return config_lib.load(TINY_CONFIG)

@@ -2,7 +2,7 @@
 
 Three chunks of the tiny config (``tests/data/tiny.yaml``, seed 0), trained through the CLI, must
 give parameters whose hash is ``PARAMS_SHA256``: the hash of the same run at commit 0d0c3c6, before
-the refactor of issue 15. A change that alters training by one bit fails here; a change meant to
+the refactor of issue 15 (re-pinned once since, for a guard that moves a few ulp: see below). A change that alters training by one bit fails here; a change meant to
 alter it updates the hash (``python -m tests.test_refactor_invariance`` prints it) and says why.
 
 ``tests/data/ckpt_0d0c3c6`` is that run's folder as 0d0c3c6 wrote it (config and one lean
@@ -24,7 +24,12 @@ from mjxwalk import evaluation
 from .conftest import REPO, train_cli
 
 #: sha256 of the parameters after 3 chunks (12 updates), computed by ``params_sha256``.
-PARAMS_SHA256 = "7d885e6248ae6096ac8bc5f52f627d023d61cb245559b0ee41288d384b8bc15b"
+#: Re-pinned for issue 19's non-finite guard, which also judges an update's result (new
+#: parameters and optimiser state): the run skips nothing and its losses agree to 1e-7, but once
+#: the keep-or-skip choice depends on the update's result XLA compiles the update differently, and
+#: about 170 of the 12,097 parameters move by a few ulp (at most 1.5e-8). The hash at 0d0c3c6,
+#: and up to that change, was 7d885e6248ae6096ac8bc5f52f627d023d61cb245559b0ee41288d384b8bc15b.
+PARAMS_SHA256 = "743151fd680f388b9ba3855d8f5745b64c21c371595c441fd882083a5a25aa78"
 CHUNKS = 3
 UPDATES = 12  # 3 chunks of 2 iterations x 2 updates (the memory is warm after the first step)
 OLD_RUN = REPO / "tests" / "data" / "ckpt_0d0c3c6"
