@@ -8,6 +8,8 @@
 #                                             # from the tar WALK_TGZ names, if any), then 100
 #                                             # trials at 5 m; the run comes back as a tar
 #   bash benchmarks/device_session.sh ablation  # benchmarks/low_level_ablation.py, ROW_S s a row
+#   bash benchmarks/device_session.sh stress  # benchmarks/stepgen_stress.py: N sequences of L
+#                                             # random legal high-level actions per VARIANTS
 #   bash benchmarks/device_session.sh one     # when one call is all there is: bench at 4,096
 #                                             # envs (BENCH_S 230 s), then the Figure 14 pair
 #                                             # alone (TRAIN_S 260 s; HIGH=1 adds the high level)
@@ -87,6 +89,13 @@ ablation)
     timeout -k 20 "${ABLATION_S:-540}" "$py" benchmarks/low_level_ablation.py \
         --seconds "${ROW_S:-25}" ${ROWS:+--only "$ROWS"} --json "$OUT/low_level_ablation.json" \
         2>&1 | tee "$OUT/ablation.log"
+    ;;
+stress)
+    # Step-generator falls (issue 17): N random legal sequences of L actions from jittered starts,
+    # every variant of the feedback gains on the same sequences, in one batch of N x variants.
+    # shellcheck disable=SC2086
+    timeout -k 20 "${STRESS_S:-540}" "$py" benchmarks/stepgen_stress.py --sequences "${N:-4096}" \
+        --length "${L:-50}" ${VARIANTS:-} --json "$OUT/stepgen_stress.json" 2>&1 | tee "$OUT/stress.log"
     ;;
 walk)
     # The low level that is meant to walk (issue 16): train, then evaluate at 5 m. WALK_TGZ (a

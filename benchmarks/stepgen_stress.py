@@ -111,11 +111,13 @@ def run(
     gains: list[stepgen.BalanceGains] | None = None,
     log=print,
     env=None,
+    on_position=None,
 ) -> list[dict[str, np.ndarray]]:
     """Runs the sequences ``indices`` under each of ``gains`` (default: the env's), all in one
     batch; the same starts and action draws for every variant. Per variant, per position
     (length, N) arrays ``action``, ``fell``, ``fell_mid`` and ``alive`` (the sequence had not
-    fallen before this action)."""
+    fallen before this action). ``on_position(done, outs)``, if given, sees the variants' arrays
+    of the first ``done`` positions after each position (to save a run cut short)."""
     env = env or StepLevelEnv(cfg)
     gains = gains or [env.gains]
     start, act = make_stress(env)
@@ -127,6 +129,10 @@ def run(
     alive = np.ones(n * v, bool)
     out = {name: np.zeros((length, n * v), bool) for name in ("fell", "fell_mid", "alive")}
     out["action"] = np.zeros((length, n * v), np.int32)
+
+    def split(arrays, done):  # per variant, the first ``done`` positions
+        return [{k: a[:done, i * n : (i + 1) * n] for k, a in arrays.items()} for i in range(v)]
+
     began = time.monotonic()
     for position in range(length):
         data, last, fell, fell_mid, keys = step(data, last, keys, batch_gains)
@@ -140,7 +146,9 @@ def run(
             f"action {position + 1}/{length}: {up} of {n} up, {time.monotonic() - began:.0f} s",
             flush=True,
         )
-    return [{k: a[:, i * n : (i + 1) * n] for k, a in out.items()} for i in range(v)]
+        if on_position is not None:
+            on_position(position + 1, split(out, position + 1))
+    return split(out, length)
 
 
 def per_10k(falls: int, actions: int) -> float | None:
@@ -247,15 +255,13 @@ def main(argv=None) -> int:
     gains = [parse_variant(name, env.gains) for name in names]
     indices = args.replay or list(range(args.sequences))
     began = time.monotonic()
-    outs = run(cfg, indices, args.length, args.seed, gains, env=env)
-    seconds = time.monotonic() - began
-    variants = []
-    for name, g, out in zip(names, gains, outs, strict=True):
-        summary = summarise(out, indices)
-        print(f"variant {name}:\n{format_summary(summary)}")
-        variants.append({"variant": name, "gains": dataclasses.asdict(g), **summary})
-    if args.json:
-        report = {
+
+    def report(outs, done):
+        variants = []
+        for name, g, out in zip(names, gains, outs, strict=True):
+            summary = summarise(out, indices)
+            variants.append({"variant": name, "gains": dataclasses.asdict(g), **summary})
+        return {
             "device": jax.devices()[0].device_kind,
             "backend": jax.default_backend(),
             "jax": jax.__version__,
@@ -265,10 +271,18 @@ def main(argv=None) -> int:
             "overrides": args.set,
             "joint_noise": cfg.sim.joint_noise,
             "seed": args.seed,
-            "seconds_with_compile": seconds,
+            "positions_done": done,
+            "seconds_with_compile": time.monotonic() - began,
             "variants": variants,
         }
-        Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+
+    def save(done, outs):  # every 5 positions, so a run cut short keeps what it measured
+        if args.json and (done % 5 == 0 or done == args.length):
+            Path(args.json).write_text(json.dumps(report(outs, done), indent=2) + "\n")
+
+    outs = run(cfg, indices, args.length, args.seed, gains, env=env, on_position=save)
+    for variant in report(outs, args.length)["variants"]:
+        print(f"variant {variant['variant']}:\n{format_summary(variant)}")
     return 0
 
 
