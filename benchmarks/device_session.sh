@@ -24,7 +24,7 @@
 # the GPU spends no time recording them. Everything that must come back is written under $OUT;
 # run folders come back as one tar each, without the replay memory or the env states.
 set -u
-stage=${1:?usage: device_session.sh train|bench|resume|walk|ablation|one|physics}
+stage=${1:?usage: device_session.sh train|bench|resume|walk|ablation|stress|physics|one}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 py=${PYTHON:-python3}  # PYTHON and SKIP_INSTALL=1 let the stages be tried on a CPU first
