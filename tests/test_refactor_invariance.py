@@ -30,6 +30,8 @@ from .conftest import REPO, train_cli
 #: about 170 of the 12,097 parameters move by a few ulp (at most 1.5e-8). The hash at 0d0c3c6,
 #: and up to that change, was 7d885e6248ae6096ac8bc5f52f627d023d61cb245559b0ee41288d384b8bc15b.
 PARAMS_SHA256 = "743151fd680f388b9ba3855d8f5745b64c21c371595c441fd882083a5a25aa78"
+#: The same run's hash as 0d0c3c6 trained and saved it: what its checkpoint must restore to.
+OLD_PARAMS_SHA256 = "7d885e6248ae6096ac8bc5f52f627d023d61cb245559b0ee41288d384b8bc15b"
 CHUNKS = 3
 UPDATES = 12  # 3 chunks of 2 iterations x 2 updates (the memory is warm after the first step)
 OLD_RUN = REPO / "tests" / "data" / "ckpt_0d0c3c6"
@@ -80,7 +82,7 @@ def test_a_checkpoint_of_0d0c3c6_restores_for_evaluation(tmp_path):
     shutil.copytree(OLD_RUN, run)  # orbax may write metadata next to what it reads
     policy = restored(run)
     assert (policy.step, policy.updates) == (UPDATES, UPDATES)
-    assert params_sha256(policy.params) == PARAMS_SHA256
+    assert params_sha256(policy.params) == OLD_PARAMS_SHA256
 
 
 if __name__ == "__main__":
