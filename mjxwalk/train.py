@@ -151,9 +151,21 @@ def main(argv=None, make_env=None) -> int:
     parallel.initialize_distributed(args.coordinator, args.num_processes, args.process_id)
     # imported only now: its modules make device arrays, and --help needs none of it
     from mjxwalk import host_loop
+    from mjxwalk.env import registry
 
-    cfg, run = load_config(args, jax.default_backend(), make_env)
-    return host_loop.train(cfg, run, resume=args.resume, make_env=make_env)
+    build = make_env or registry.make_env
+    envs = {}
+
+    def shared_env(cfg):
+        # one env for the memory check and the run: each build loads and converts the model,
+        # and tracing its reset again costs seconds
+        key = repr(cfg)
+        if key not in envs:
+            envs[key] = build(cfg)
+        return envs[key]
+
+    cfg, run = load_config(args, jax.default_backend(), shared_env)
+    return host_loop.train(cfg, run, resume=args.resume, make_env=shared_env)
 
 
 if __name__ == "__main__":

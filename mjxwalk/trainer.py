@@ -129,6 +129,10 @@ def u64_value(counter) -> int:
     return (high << 32) | low
 
 
+#: ``Trainer.init_shapes``'s results, per (config, env class, key type).
+_INIT_SHAPES: dict = {}
+
+
 class Trainer:
     """The pure functions of one training config (see the module docstring).
 
@@ -217,10 +221,26 @@ class Trainer:
             window=jax.tree.map(lambda x: by_env if len(x.shape) > 1 else rep, state.window),
         )
 
+    def init_shapes(self, key: jax.Array | None = None) -> TrainState:
+        """``jax.eval_shape`` of ``init``, traced once per process for each config, env class
+        and key type (``_INIT_SHAPES``): the (global) shapes depend on nothing else, and
+        tracing ``init`` (every env's reset, MJX's forward with it) costs seconds each time,
+        where a CLI start needs the shapes four times (the memory check, the checkpoint
+        template, and the layouts of ``init`` and ``chunk``)."""
+        key = jax.random.PRNGKey(0) if key is None else key
+        env = type(self.env)
+        # envs of the package are the same for the same config; any other (a test's) is keyed
+        # by the object itself
+        who = env.__qualname__ if env.__module__.startswith("mjxwalk.") else id(self.env)
+        cache_key = (repr(self.cfg), env.__module__, who, key.shape, str(key.dtype))
+        if cache_key not in _INIT_SHAPES:
+            _INIT_SHAPES[cache_key] = jax.eval_shape(self.init, key)
+        return _INIT_SHAPES[cache_key]
+
     def abstract_state(self, key: jax.Array) -> TrainState:
         """``jax.eval_shape`` of ``init``, with each leaf's sharding when there is a mesh (the
         template a checkpoint restores into, re-sharded for this device count)."""
-        abstract = jax.eval_shape(self.init, key)
+        abstract = self.init_shapes(key)
         if self.mesh is None:
             return abstract
         return jax.tree.map(
@@ -233,8 +253,7 @@ class Trainer:
         """``init`` jitted, its output laid out by ``state_sharding``."""
         if self.mesh is None:
             return jax.jit(self.init)
-        abstract = jax.eval_shape(self.init, jax.random.PRNGKey(0))
-        return jax.jit(self.init, out_shardings=self.state_sharding(abstract))
+        return jax.jit(self.init, out_shardings=self.state_sharding(self.init_shapes()))
 
     def jit_chunk(self, donate: bool = True):
         """``chunk`` jitted, the state in and out laid out by ``state_sharding`` and the
@@ -242,7 +261,7 @@ class Trainer:
         donate_argnums = (0,) if donate else ()
         if self.mesh is None:
             return jax.jit(self.chunk, donate_argnums=donate_argnums)
-        sharding = self.state_sharding(jax.eval_shape(self.init, jax.random.PRNGKey(0)))
+        sharding = self.state_sharding(self.init_shapes())
         rep = NamedSharding(self.mesh, P())
         return jax.jit(
             self.chunk,
