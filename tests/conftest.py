@@ -25,14 +25,23 @@ os.environ["JAX_COMPILATION_CACHE_DIR"] = str(_cache)
 
 
 #: Test files that share a session fixture too costly to build twice (``runs`` trains three CLI
-#: runs): pytest-xdist runs each group on one worker. Every other file is a group of its own.
-SHARED_WORKER = {"test_evaluate.py": "runs", "test_trainer.py": "runs"}
+#: runs; ``low_env`` compiles the tiny env's reset and step): pytest-xdist runs each group on
+#: one worker. Every other file is a group of its own.
+SHARED_WORKER = {
+    "test_evaluate.py": "runs",
+    "test_trainer.py": "runs",
+    "test_low_level_env.py": "runs",
+    "test_config_plan.py": "runs",
+}
 
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
         name = item.path.name
         item.add_marker(pytest.mark.xdist_group(SHARED_WORKER.get(name, name)))
+    # the largest group first, so that one worker starts on it while the other takes the rest
+    # file by file: otherwise it may start last and run on alone
+    items.sort(key=lambda item: item.path.name not in SHARED_WORKER)
 
 
 @pytest.fixture(scope="session")
