@@ -33,7 +33,7 @@ import struct
 from pathlib import Path
 
 from mjxwalk.errors import UserError
-from mjxwalk.rundir import RunDir
+from mjxwalk.rundir import RunDir, free_name
 
 _STAMP = "%Y%m%d-%H%M%S"
 _TB_TMP = ".cut-in-progress"  # no "tfevents" in it: TensorBoard must not read a half-made file
@@ -191,7 +191,7 @@ def _cut(run: RunDir, update: int, stamp: str) -> list[str]:
         kept, cut = split_jsonl(path.read_bytes(), update)
         if not cut:
             continue
-        aside = _free_name(path.with_name(f"{path.name}.cut-{stamp}"))
+        aside = free_name(path.with_name(f"{path.name}.cut-{stamp}"))
         _write_synced(aside, cut)
         _replace(path, kept, path.with_name(path.name + ".tmp"))
         rows = cut.count(b"\n")
@@ -205,7 +205,7 @@ def _cut(run: RunDir, update: int, stamp: str) -> list[str]:
         if not cut:
             continue
         if aside_dir is None:
-            aside_dir = _free_name(run.tb_dir.with_name(f"{run.tb_dir.name}.cut-{stamp}"))
+            aside_dir = free_name(run.tb_dir.with_name(f"{run.tb_dir.name}.cut-{stamp}"))
             aside_dir.mkdir()
         _write_synced(aside_dir / path.name, cut)
         _replace(path, kept, run.tb_dir / _TB_TMP)
@@ -216,15 +216,6 @@ def _cut(run: RunDir, update: int, stamp: str) -> list[str]:
             f"{run.tb_dir} to {aside_dir}"
         )
     return notes
-
-
-def _free_name(path: Path) -> Path:
-    """``path``, or ``path-1``, ``path-2``, ... when it is taken (two resumes in one second)."""
-    candidate, n = path, 1
-    while candidate.exists():
-        candidate = path.with_name(f"{path.name}-{n}")
-        n += 1
-    return candidate
 
 
 def _write_synced(path: Path, data: bytes) -> None:

@@ -195,14 +195,18 @@ def _check_resumable(root: Path) -> None:
         raise UserError(f"cannot resume {root}: no such folder")
 
 
-def _aside_name(root: Path, now: datetime.datetime) -> Path:
-    """A free ``<root>.old-<stamp>[-n]`` name; the counter covers two overwrites in one second."""
-    base = root.with_name(f"{root.name}.old-{now.strftime(_STAMP)}")
-    candidate, n = base, 1
+def free_name(path: Path) -> Path:
+    """``path``, or ``path-1``, ``path-2``, ... when it is taken (two moves in one second)."""
+    candidate, n = path, 1
     while candidate.exists():
-        candidate = base.with_name(f"{base.name}-{n}")
+        candidate = path.with_name(f"{path.name}-{n}")
         n += 1
     return candidate
+
+
+def _aside_name(root: Path, now: datetime.datetime) -> Path:
+    """A free ``<root>.old-<stamp>[-n]`` name; the counter covers two overwrites in one second."""
+    return free_name(root.with_name(f"{root.name}.old-{now.strftime(_STAMP)}"))
 
 
 def write_config(run: RunDir, config_dict: dict) -> None:

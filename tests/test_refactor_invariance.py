@@ -1,12 +1,14 @@
 """Training behaviour is pinned, and old checkpoints still restore for evaluation.
 
 Three chunks of the tiny config (``tests/data/tiny.yaml``, seed 0), trained through the CLI, must
-give parameters whose hash is ``PARAMS_SHA256``: the hash of the same run at commit 0d0c3c6, before
-the refactor of issue 15 (re-pinned once since, for a guard that moves a few ulp: see below). A change that alters training by one bit fails here; a change meant to
-alter it updates the hash (``python -m tests.test_refactor_invariance`` prints it) and says why.
+give parameters whose hash is ``PARAMS_SHA256``: the hash of the same run at commit 0d0c3c6,
+before the refactor of issue 15, re-pinned once since for a guard that moves a few ulp (see
+``PARAMS_SHA256``). A change that alters training by one bit fails here; a change meant to alter
+it updates the hash (``python -m tests.test_refactor_invariance`` prints it) and says why.
 
 ``tests/data/ckpt_0d0c3c6`` is that run's folder as 0d0c3c6 wrote it (config and one lean
-checkpoint, no replay memory or env states); evaluation must still restore it.
+checkpoint, no replay memory or env states); evaluation must still restore it, to the hash it
+had then (``OLD_PARAMS_SHA256``).
 """
 
 from __future__ import annotations

@@ -34,6 +34,7 @@ from mjxwalk.metrics_log import TensorBoardWriter, read_jsonl
 
 from .conftest import REPO
 from .kill_worker import PHASES
+from .tb_events import file_scalars
 from .testing_envs import PointEnv
 
 NOW = datetime.datetime(2026, 1, 2, 3, 4, 5)
@@ -236,20 +237,6 @@ def test_a_log_that_cannot_be_cut_is_a_user_error(tmp_path, monkeypatch):
 # --- TensorBoard flush -------------------------------------------------------------------------
 
 
-def _read_events(path: Path) -> list[tuple[int, str, float]]:
-    """The scalars of one event file, read with tensorboardX's protobuf classes."""
-    from tensorboardX.proto import event_pb2
-
-    out, data, offset = [], path.read_bytes(), 0
-    while offset < len(data):
-        (length,) = struct.unpack("<Q", data[offset : offset + 8])
-        event = event_pb2.Event()
-        event.ParseFromString(data[offset + 12 : offset + 12 + length])
-        offset += 12 + length + 4
-        out += [(event.step, v.tag, v.simple_value) for v in event.summary.value]
-    return out
-
-
 def test_tensorboard_flush_puts_every_event_on_disk(tmp_path):
     pytest.importorskip("tensorboardX")
     clock = [0.0]
@@ -257,12 +244,12 @@ def test_tensorboard_flush_puts_every_event_on_disk(tmp_path):
     (path,) = (tmp_path / "tb").iterdir()
     for step in range(1, 40):  # more than SummaryWriter's queue of 10 holds
         board.scalars({"loss": float(step)}, step)
-    assert _read_events(path) == []  # not yet flushed, and not yet 30 s
+    assert file_scalars(path) == []  # not yet flushed, and not yet 30 s
     board.flush()
-    assert _read_events(path) == [(s, "losses/loss", float(s)) for s in range(1, 40)]
+    assert file_scalars(path) == [(s, "losses/loss", float(s)) for s in range(1, 40)]
     clock[0] = 31.0  # flush_secs passed: the next event reaches the disk with it
     board.scalars({"loss": 40.0}, 40)
-    assert _read_events(path)[-1] == (40, "losses/loss", 40.0)
+    assert file_scalars(path)[-1] == (40, "losses/loss", 40.0)
     board.close()
 
 
@@ -354,7 +341,7 @@ def _lines(data: bytes) -> list[bytes]:
 
 
 def _events_by_file(tb: Path) -> dict[str, list[tuple[int, str, float]]]:
-    return {p.name: _read_events(p) for p in sorted(tb.glob("*tfevents*"))}
+    return {p.name: file_scalars(p) for p in sorted(tb.glob("*tfevents*"))}
 
 
 def _snapshot(run: rundir.RunDir) -> dict:

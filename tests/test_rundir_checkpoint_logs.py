@@ -10,7 +10,6 @@ import logging
 import math
 import os
 import signal
-import struct
 import sys
 import time
 import types
@@ -36,6 +35,8 @@ from mjxwalk.metrics_log import (
     tag_for,
     to_jsonable,
 )
+
+from .tb_events import folder_scalars
 
 NOW = datetime.datetime(2025, 3, 4, 5, 6, 7)
 
@@ -546,22 +547,6 @@ def test_tag_prefixes():
     assert tag_for("epsilon") == "charts/epsilon"
 
 
-def _read_events(directory: Path) -> list[tuple[int, str, float]]:
-    """The scalars in TensorBoard event files (TFRecord framing: length, crc, data, crc)."""
-    from tensorboardX.proto import event_pb2
-
-    out = []
-    for path in sorted(directory.glob("events.out.tfevents.*")):
-        data, offset = path.read_bytes(), 0
-        while offset < len(data):
-            (length,) = struct.unpack("<Q", data[offset : offset + 8])
-            event = event_pb2.Event()
-            event.ParseFromString(data[offset + 12 : offset + 12 + length])
-            offset += 12 + length + 4
-            out += [(event.step, v.tag, v.simple_value) for v in event.summary.value]
-    return out
-
-
 def test_tensorboard_writer_writes_tagged_finite_scalars(tmp_path):
     pytest.importorskip("tensorboardX")
     with TensorBoardWriter(tmp_path / "tb") as tb:
@@ -577,7 +562,7 @@ def test_tensorboard_writer_writes_tagged_finite_scalars(tmp_path):
             },
             step=7,
         )
-    events = _read_events(tmp_path / "tb")
+    events = folder_scalars(tmp_path / "tb")
     assert sorted(events) == [
         (7, "charts/epsilon", pytest.approx(0.1)),
         (7, "losses/loss", 0.5),
