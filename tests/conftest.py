@@ -35,38 +35,13 @@ SHARED_WORKER = {
 }
 
 
-#: The slowest files after that group, slowest first (a cold-cache run of the suite on the 2-core
-#: CPU, 2026-12-16: 180 s down to 45 s each). Handing the longest work out first lets the two
-#: workers end together instead of one running a long file alone at the end.
-SLOWEST_FIRST = (
-    "test_shaping_replay.py",
-    "test_benchmark.py",
-    "test_step_level_env.py",
-    "test_fault_injection.py",
-    "test_walk.py",
-    "test_stepgen.py",
-    "test_refactor_invariance.py",
-    "test_standing.py",
-    "test_sharding.py",
-    "test_resume_logs.py",
-    "test_bad_inputs.py",
-    "test_env_interface.py",
-)
-
-
-def _schedule_rank(name: str) -> int:
-    if name in SHARED_WORKER:
-        return -1
-    return SLOWEST_FIRST.index(name) if name in SLOWEST_FIRST else len(SLOWEST_FIRST)
-
-
 def pytest_collection_modifyitems(config, items):
     for item in items:
         name = item.path.name
         item.add_marker(pytest.mark.xdist_group(SHARED_WORKER.get(name, name)))
-    # the shared group first (one worker starts on it while the other takes the rest), then
-    # the slowest files; the sort is stable, so tests keep their order within a file
-    items.sort(key=lambda item: _schedule_rank(item.path.name))
+    # the largest group first, so that one worker starts on it while the other takes the rest
+    # file by file: otherwise it may start last and run on alone
+    items.sort(key=lambda item: item.path.name not in SHARED_WORKER)
 
 
 @pytest.fixture(scope="session")
