@@ -21,7 +21,7 @@ gait:                       # ours: the step generator's quasi-static gait (docs
   step_height: 0.03
   stance_width: 0.223
   turn_deg: 10.0            # Sec. 3.4.1: turns of about ten degrees
-  turn_creep_deg: 1.8       # ours: planned 1.8 less; the feet creep that much (step-generator.md)
+  turn_creep_deg: 1.2       # ours: planned 1.2 less; the feet creep that much (step-generator.md)
   shift: 1.2
   lift: 0.2
   swing: 0.4

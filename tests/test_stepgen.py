@@ -212,7 +212,7 @@ def test_action_mapping_follows_the_paper():
             assert swings.tolist() == ([0, 1] if action == 4 else [1, 0])  # lead with that side
             # Planned turn_creep short of turn_angle: the feet creep the rest in MJX.
             planned = PARAMS.turn_angle - PARAMS.turn_creep
-            assert PARAMS.turn_creep == pytest.approx(math.radians(1.8))
+            assert PARAMS.turn_creep == pytest.approx(math.radians(1.2))
             assert step[0, 2] == pytest.approx(sign * planned)
             # The second foot ends at its home beside the turned first one, turned alike.
             np.testing.assert_allclose(requests.start[1] + requests.step[1], 0.0, atol=1e-6)

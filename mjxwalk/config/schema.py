@@ -353,7 +353,7 @@ class GaitConfig:
     step_height: float = 0.03  # swing foot clearance
     stance_width: float = 0.223  # ankle-to-ankle with the feet side by side (the stand pose's)
     turn_deg: float = 10.0  # heading change of the turns, actions 4 and 5 (Sec. 3.4.1)
-    turn_creep_deg: float = 1.8  # planned this much less: the feet creep it in double support
+    turn_creep_deg: float = 1.2  # planned this much less: the feet creep it in double support
     shift: float = 1.2  # the centre of mass moves over the stance foot
     lift: float = 0.2  # the swing foot rises
     swing: float = 0.4  # it moves at height

@@ -68,9 +68,9 @@ def drive(low: LowLevelEnv, keys: jax.Array, num_actions: int, goals=None) -> Dr
         goal = state.goal if goal_override is None else goal_override
 
         def period_step(carry, i, requests, two_steps):
-            state, held, vel, up = carry
+            state, held, memory, up = carry
             d = state.data
-            ctrl, held, vel = stepgen.control_step(
+            ctrl, held, memory = stepgen.control_step(
                 body_mass,
                 gait,
                 gains,
@@ -81,7 +81,7 @@ def drive(low: LowLevelEnv, keys: jax.Array, num_actions: int, goals=None) -> Dr
                 period,
                 d,
                 held,
-                vel,
+                memory,
                 i,
             )
             target = ctrl[t.walking_actuators]
@@ -104,17 +104,17 @@ def drive(low: LowLevelEnv, keys: jax.Array, num_actions: int, goals=None) -> Dr
                 state.data.qpos[t.walking_qpos_adr],
                 up,
             )
-            return (state, held, vel, up), out
+            return (state, held, memory, up), out
 
         def action_step(carry, _):
             state, last, up = carry
             d = state.data
             chosen = toward_goal(last, low.measure(d, goal).goal_angle, threshold)
             requests, two_steps = stepgen.requests_from(gait, bodies, d, chosen)
-            _, held, vel0 = stepgen.control_start(body_mass, d, requests)
+            _, held, memory = stepgen.control_start(body_mass, d, requests)
             (state, _, _, up), out = jax.lax.scan(
                 lambda c, i: period_step(c, i, requests, two_steps),
-                (state, held, vel0, up),
+                (state, held, memory, up),
                 jnp.arange(2 * n_first),
             )
             return (state, chosen, up), (chosen, out)

@@ -19,9 +19,11 @@ re-exported here, so ``from mjxwalk.env import stepgen`` and ``stepgen.rollout_a
 
 from mjxwalk.env.stepgen.feedback import (
     BalanceGains,
+    ControlMemory,
     Measurement,
     balance_shift,
     closed_loop_targets,
+    com_error,
     com_state,
     control_start,
     control_step,
@@ -30,6 +32,7 @@ from mjxwalk.env.stepgen.feedback import (
     measured_crouch,
     measured_start,
     requests_from,
+    start_weight,
     track_feet,
 )
 from mjxwalk.env.stepgen.plan import (
@@ -55,6 +58,7 @@ from mjxwalk.env.stepgen.rollout import (
 
 __all__ = [
     "BalanceGains",
+    "ControlMemory",
     "FootstepTrace",
     "GaitParams",
     "Measurement",
@@ -63,6 +67,7 @@ __all__ = [
     "action_steps",
     "balance_shift",
     "closed_loop_targets",
+    "com_error",
     "com_state",
     "control_start",
     "control_step",
@@ -78,6 +83,7 @@ __all__ = [
     "rollout_action",
     "rollout_footstep",
     "smoothstep",
+    "start_weight",
     "step_request",
     "targets_at",
     "track_feet",

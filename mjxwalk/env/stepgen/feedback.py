@@ -34,6 +34,7 @@ from mjxwalk.env.stepgen.plan import (
     action_requests,
     planned_com,
     replan,
+    smoothstep,
     stand_geometry,
     targets_at,
     weight_on_stance,
@@ -56,6 +57,12 @@ class BalanceGains:
         It was needed while MJX's box-foot contacts chattered (the feet bounced by up to 1.5 cm at
         the ``stand`` keyframe under constant targets); with the corner-sphere feet it is kept
         against the remaining contact noise in the raw velocity.
+      start_blend: time (s) over which the CoM error measured at a footstep's first control step
+        is blended out of ``balance_shift`` (minimum jerk, ``smoothstep``); 0 feeds it back at
+        once. The standing robot rocks fore and aft by about 1 cm (docs/step-generator.md), so a
+        footstep starts with a CoM error of up to 2 cm; fed back at once, ``com_kp`` turned it
+        into a 4 cm jump of the planned pelvis at the first control step, and 12-15 of 40
+        jittered starts fell from that jolt (issue 17). Blended in over 0.3 s, none did.
     """
 
     com_kp: float = 2.0
@@ -63,6 +70,7 @@ class BalanceGains:
     max_shift: float = 0.08
     pelvis: float = 1.0
     vel_filter: float = 0.05
+    start_blend: float = 0.3
 
 
 class Measurement(NamedTuple):
@@ -127,14 +135,41 @@ def measured_crouch(params: GaitParams, pelvis_z, feet_z) -> jax.Array:
     return jnp.clip(drop / params.crouch, 0.0, 1.0).astype(jnp.float32)
 
 
+def com_error(
+    params: GaitParams, request: StepRequest, t, m: Measurement
+) -> tuple[jax.Array, jax.Array]:
+    """The measured CoM minus the planned one, and the CoM velocity, each (2,) in the stance
+    foot's frame (yawed with the foot, origin at its ankle)."""
+    stance = 1 - request.swing
+    stance_rot = m.foot_rot[stance]
+    r = yaw_rot2(-jnp.arctan2(stance_rot[1, 0], stance_rot[0, 0]))
+    error = r @ (m.com_pos[:2] - m.foot_pos[stance, :2]) - planned_com(params, request, t)
+    return error, r @ m.com_vel[:2]
+
+
+def start_weight(gains: BalanceGains, t) -> jax.Array:
+    """How much of the footstep's start error ``balance_shift`` still leaves out at ``t``: 1 at
+    the start, 0 from ``gains.start_blend`` on (always 0 when that is 0)."""
+    blend = jnp.asarray(gains.start_blend, jnp.float32)
+    fade = 1.0 - smoothstep(jnp.asarray(t, jnp.float32) / jnp.maximum(blend, 1e-6))
+    return jnp.where(blend > 0, fade, 0.0)
+
+
 def balance_shift(
-    gains: BalanceGains, params: GaitParams, request: StepRequest, t, m: Measurement
+    gains: BalanceGains,
+    params: GaitParams,
+    request: StepRequest,
+    t,
+    m: Measurement,
+    start_error=None,
 ) -> jax.Array:
     """The CoM feedback: a shift of the planned CoM point against the measured CoM error.
 
-    The error is the measured CoM minus the planned one, both in the stance foot's frame (yawed
-    with the foot, origin at its ankle). The shift is ``-(com_kp * error + com_kd * velocity)``,
-    clipped to ``max_shift``; ``targets_at`` takes it as ``com_shift``.
+    The error is the measured CoM minus the planned one, both in the stance foot's frame
+    (``com_error``). The shift is ``-(com_kp * error + com_kd * velocity)``, clipped to
+    ``max_shift``; ``targets_at`` takes it as ``com_shift``. With ``start_error`` (the error at
+    the footstep's first control step), ``start_weight`` of it is taken off the error first, so
+    the feedback takes over from the plan without a jump (``BalanceGains.start_blend``).
 
     Why it is needed: the floor is soft (MuJoCo's default contact softness: the loaded stance foot
     sinks 5-10 mm at its outer edge), and one foot's rolling stiffness on it (about 1700 N m/rad)
@@ -148,15 +183,14 @@ def balance_shift(
       request: the footstep being executed.
       t: time into it (s).
       m: the measurement.
+      start_error: optional (2,) CoM error at the footstep's start.
 
     Returns:
       (2,) ``com_shift`` in the stance foot's frame.
     """
-    stance = 1 - request.swing
-    stance_rot = m.foot_rot[stance]
-    r = yaw_rot2(-jnp.arctan2(stance_rot[1, 0], stance_rot[0, 0]))
-    error = r @ (m.com_pos[:2] - m.foot_pos[stance, :2]) - planned_com(params, request, t)
-    velocity = r @ m.com_vel[:2]
+    error, velocity = com_error(params, request, t, m)
+    if start_error is not None:
+        error = error - start_weight(gains, t) * start_error
     # The feedback runs in double support too: turned down there (tried, with the gain ramped by
     # the weight on the stance foot), the CoM drifted and the second footstep failed.
     shift = -(gains.com_kp * error + gains.com_kd * velocity)
@@ -234,18 +268,31 @@ def closed_loop_targets(
     t,
     dt: float,
     m: Measurement,
-) -> tuple[jax.Array, StepRequest]:
+    start_error: jax.Array,
+) -> tuple[jax.Array, StepRequest, jax.Array]:
     """The servo targets with all feedback: ``track_feet``, ``balance_shift``, ``level_pelvis``.
 
-    Call once per control step; start with ``held = base`` and feed the returned request back.
+    Call once per control step; start with ``held = base`` and feed the returned request and
+    start error back (the start error is measured at the first control step, ``t < dt``, so any
+    value does at the first).
 
     Returns:
-      ``(ctrl (30,), held)``.
+      ``(ctrl (30,), held, start_error (2,))``.
     """
     request = track_feet(params, base, held, t, dt, m)
-    shift = balance_shift(gains, params, request, t, m)
+    now = com_error(params, request, t, m)[0]
+    start_error = jnp.where(jnp.asarray(t) < dt, now, start_error)
+    shift = balance_shift(gains, params, request, t, m, start_error)
     offset = level_pelvis(gains, params, request, t, m)
-    return targets_at(params, request, t, shift, offset), request
+    return targets_at(params, request, t, shift, offset), request, start_error
+
+
+class ControlMemory(NamedTuple):
+    """What the controller of an action carries from one control step to the next, besides the
+    request (``control_start``, ``control_step``)."""
+
+    com_vel: jax.Array  # (3,) the low-passed CoM velocity (BalanceGains.vel_filter)
+    start_error: jax.Array  # (2,) the CoM error at the footstep's start (BalanceGains.start_blend)
 
 
 def _filtered(gains: BalanceGains, dt: float, m: Measurement, vel: jax.Array):
@@ -257,8 +304,9 @@ def _filtered(gains: BalanceGains, dt: float, m: Measurement, vel: jax.Array):
 
 
 def control_start(body_mass, data, requests):
-    """The ``(data, held, vel)`` carry ``control_step`` starts an action's scan with."""
-    return data, jax.tree.map(lambda x: x[0], requests), com_state(body_mass, data)[1]
+    """The ``(data, held, memory)`` carry ``control_step`` starts an action's scan with."""
+    memory = ControlMemory(com_state(body_mass, data)[1], jnp.zeros(2, jnp.float32))
+    return data, jax.tree.map(lambda x: x[0], requests), memory
 
 
 def control_step(
@@ -272,23 +320,27 @@ def control_step(
     dt: float,
     data,
     held,
-    vel,
+    memory: ControlMemory,
     i,
 ):
     """The servo targets at control step ``i`` of an action of two footsteps (``requests``,
     leading axis 2): the first for ``n_first`` steps, then, if ``two_steps``, the second from its
     own start (time reset, feet re-measured), else the first on (its end pose held). ``dt`` is
-    the control period; ``held`` and ``vel`` are the carry (``control_start``).
+    the control period; ``held`` and ``memory`` are the carry (``control_start``).
 
-    Returns ``(ctrl, held, vel)``. Shared by ``_rollout`` (at the physics rate) and
+    Returns ``(ctrl, held, memory)``. Shared by ``_rollout`` (at the physics rate) and
     ``mjxwalk.shaping.through_actions`` (at the command rate)."""
     left, right, pelvis, _ = bodies
     second = jnp.asarray(two_steps) & (i >= n_first)
     base = jax.tree.map(lambda x: jnp.where(second, x[1], x[0]), requests)
     t = jnp.where(second, i - n_first, i).astype(jnp.float32) * dt
-    m, vel = _filtered(gains, dt, measure(body_mass, jnp.array([left, right]), pelvis, data), vel)
-    ctrl, held = closed_loop_targets(params, gains, base, held, t, dt, m)
-    return ctrl, held, vel
+    m, vel = _filtered(
+        gains, dt, measure(body_mass, jnp.array([left, right]), pelvis, data), memory.com_vel
+    )
+    ctrl, held, start_error = closed_loop_targets(
+        params, gains, base, held, t, dt, m, memory.start_error
+    )
+    return ctrl, held, ControlMemory(vel, start_error)
 
 
 def requests_from(params: GaitParams, bodies, data, action) -> tuple[StepRequest, jax.Array]:

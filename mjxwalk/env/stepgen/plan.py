@@ -83,7 +83,7 @@ class GaitParams:
     step_height: float = 0.03
     stance_width: float = 0.223
     turn_angle: float = math.radians(10.0)
-    turn_creep: float = math.radians(1.8)
+    turn_creep: float = math.radians(1.2)
     shift: float = 1.2
     lift: float = 0.2
     swing: float = 0.4

@@ -75,8 +75,8 @@ def _rollout(mjx_model, params, gains, bodies, data, requests, two_steps, n_step
     two_steps = jnp.asarray(two_steps)
 
     def step(carry, i):
-        d, held, vel = carry
-        ctrl, held, vel = control_step(
+        d, held, memory = carry
+        ctrl, held, memory = control_step(
             mjx_model.body_mass,
             params,
             gains,
@@ -87,12 +87,12 @@ def _rollout(mjx_model, params, gains, bodies, data, requests, two_steps, n_step
             dt,
             d,
             held,
-            vel,
+            memory,
             i,
         )
         d = mjx.step(mjx_model, d.replace(ctrl=ctrl))
         trace = FootstepTrace(d.xpos[pelvis], d.xmat[torso, 2, 2], d.xpos[feet], ctrl, d.qpos)
-        return (d, held, vel), trace
+        return (d, held, memory), trace
 
     (data, _, _), trace = jax.lax.scan(
         step, control_start(mjx_model.body_mass, data, requests), jnp.arange(n_steps)
