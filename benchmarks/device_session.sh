@@ -10,6 +10,8 @@
 #   bash benchmarks/device_session.sh ablation  # benchmarks/low_level_ablation.py, ROW_S s a row
 #   bash benchmarks/device_session.sh stress  # benchmarks/stepgen_stress.py: N sequences of L
 #                                             # random legal high-level actions per VARIANTS
+#   bash benchmarks/device_session.sh high    # the high level for TRAIN_S s, then 100 goals
+#                                             # with and without the safeguard (issue 17)
 #   bash benchmarks/device_session.sh one     # when one call is all there is: bench at 4,096
 #                                             # envs (BENCH_S 230 s), then the Figure 14 pair
 #                                             # alone (TRAIN_S 260 s; HIGH=1 adds the high level)
@@ -24,7 +26,7 @@
 # the GPU spends no time recording them. Everything that must come back is written under $OUT;
 # run folders come back as one tar each, without the replay memory or the env states.
 set -u
-stage=${1:?usage: device_session.sh train|bench|resume|walk|ablation|stress|physics|one}
+stage=${1:?usage: device_session.sh train|bench|resume|walk|high|ablation|stress|physics|one}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 py=${PYTHON:-python3}  # PYTHON and SKIP_INSTALL=1 let the stages be tried on a CPU first
@@ -96,6 +98,40 @@ stress)
     # shellcheck disable=SC2086
     timeout -k 20 "${STRESS_S:-540}" "$py" benchmarks/stepgen_stress.py --sequences "${N:-4096}" \
         --length "${L:-50}" ${VARIANTS:-} --json "$OUT/stepgen_stress.json" 2>&1 | tee "$OUT/stress.log"
+    ;;
+high)
+    # Issue 17's recipe: configs/high_level.yaml on the GPU for TRAIN_S s (compile included; the
+    # target is 99 of 100 goals within 600), then, unless EVAL=0, the 100-goal evaluation with
+    # full-length trials (the config's 300 actions) with the safeguard and without. A run folder
+    # already there (a warm machine), or one from HIGH_TGZ (the high.tgz this stage returned,
+    # carried back), is resumed; TRAIN_S=0 only evaluates it. Training and the two evaluations
+    # do not fit one call: TRAIN_S=540 EVAL=0, then TRAIN_S=0 with HIGH_TGZ.
+    if [ -n "${HIGH_TGZ:-}" ]; then
+        mkdir -p runs && tar xzf "$HIGH_TGZ" -C runs || exit 1
+    fi
+    if [ -d runs/gpu-high ]; then
+        start="--resume"
+    else
+        start="--config configs/high_level.yaml $small --set env.num_envs=${HIGH_ENVS:-2048}"
+        start="$start --set train.updates_per_iteration=${HIGH_UPI:-256}"
+        start="$start --set train.iterations_per_chunk=2 --set train.checkpoint_every=2"
+    fi
+    if [ "${TRAIN_S:-540}" != 0 ]; then
+        # shellcheck disable=SC2086
+        timeout -k 60 -s TERM "${TRAIN_S:-540}" "$py" -m mjxwalk.train $start \
+            --run-dir runs/gpu-high ${EXTRA:-} > "$OUT/high_train.log" 2>&1
+        tar czf "$OUT/high.tgz" -C runs gpu-high
+    fi
+    if [ "${EVAL:-1}" = 1 ]; then
+        for mode in safe plain; do
+            flag="" name=high_level_gpu_eval
+            [ "$mode" = safe ] && flag="--safe-mode" name=high_level_gpu_eval_safe
+            # shellcheck disable=SC2086
+            timeout -k 20 "${EVAL_S:-270}" "$py" -m mjxwalk.evaluate --run-dir runs/gpu-high \
+                --episodes 100 --seed 0 $flag --json "$OUT/$name.json" > "$OUT/$name.log" 2>&1
+            tail -n 3 "$OUT/$name.log"
+        done
+    fi
     ;;
 walk)
     # The low level that is meant to walk (issue 16): train, then evaluate at 5 m. WALK_TGZ (a
