@@ -230,9 +230,16 @@ class Trainer:
         key = jax.random.PRNGKey(0) if key is None else key
         env = type(self.env)
         # envs of the package are the same for the same config; any other (a test's) is keyed
-        # by the object itself
-        who = env.__qualname__ if env.__module__.startswith("mjxwalk.") else id(self.env)
-        cache_key = (repr(self.cfg), env.__module__, who, key.shape, str(key.dtype))
+        # by the object itself too
+        mine = None if env.__module__.startswith("mjxwalk.") else id(self.env)
+        cache_key = (
+            repr(self.cfg),
+            env.__module__,
+            env.__qualname__,
+            mine,
+            key.shape,
+            str(key.dtype),
+        )
         if cache_key not in _INIT_SHAPES:
             _INIT_SHAPES[cache_key] = jax.eval_shape(self.init, key)
         return _INIT_SHAPES[cache_key]

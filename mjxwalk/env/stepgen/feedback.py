@@ -156,20 +156,16 @@ def start_weight(gains: BalanceGains, t) -> jax.Array:
 
 
 def balance_shift(
-    gains: BalanceGains,
-    params: GaitParams,
-    request: StepRequest,
-    t,
-    m: Measurement,
-    start_error=None,
+    gains: BalanceGains, t, error: jax.Array, velocity: jax.Array, start_error=None
 ) -> jax.Array:
     """The CoM feedback: a shift of the planned CoM point against the measured CoM error.
 
-    The error is the measured CoM minus the planned one, both in the stance foot's frame
-    (``com_error``). The shift is ``-(com_kp * error + com_kd * velocity)``, clipped to
-    ``max_shift``; ``targets_at`` takes it as ``com_shift``. With ``start_error`` (the error at
-    the footstep's first control step), ``start_weight`` of it is taken off the error first, so
-    the feedback takes over from the plan without a jump (``BalanceGains.start_blend``).
+    ``error`` and ``velocity`` are ``com_error``'s: the measured CoM minus the planned one, and
+    the CoM velocity, both in the stance foot's frame. The shift is ``-(com_kp * error + com_kd *
+    velocity)``, clipped to ``max_shift``; ``targets_at`` takes it as ``com_shift``. With
+    ``start_error`` (the error at the footstep's first control step), ``start_weight`` of it is
+    taken off the error first, so the feedback takes over from the plan without a jump
+    (``BalanceGains.start_blend``).
 
     Why it is needed: the floor is soft (MuJoCo's default contact softness: the loaded stance foot
     sinks 5-10 mm at its outer edge), and one foot's rolling stiffness on it (about 1700 N m/rad)
@@ -179,16 +175,14 @@ def balance_shift(
 
     Args:
       gains: feedback gains.
-      params: the gait.
-      request: the footstep being executed.
-      t: time into it (s).
-      m: the measurement.
+      t: time into the footstep (s).
+      error: (2,) CoM error.
+      velocity: (2,) CoM velocity.
       start_error: optional (2,) CoM error at the footstep's start.
 
     Returns:
       (2,) ``com_shift`` in the stance foot's frame.
     """
-    error, velocity = com_error(params, request, t, m)
     if start_error is not None:
         error = error - start_weight(gains, t) * start_error
     # The feedback runs in double support too: turned down there (tried, with the gain ramped by
@@ -280,9 +274,9 @@ def closed_loop_targets(
       ``(ctrl (30,), held, start_error (2,))``.
     """
     request = track_feet(params, base, held, t, dt, m)
-    now = com_error(params, request, t, m)[0]
-    start_error = jnp.where(jnp.asarray(t) < dt, now, start_error)
-    shift = balance_shift(gains, params, request, t, m, start_error)
+    error, velocity = com_error(params, request, t, m)
+    start_error = jnp.where(jnp.asarray(t) < dt, error, start_error)
+    shift = balance_shift(gains, t, error, velocity, start_error)
     offset = level_pelvis(gains, params, request, t, m)
     return targets_at(params, request, t, shift, offset), request, start_error
 
