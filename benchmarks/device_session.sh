@@ -88,8 +88,12 @@ train)
     ;;
 ablation)
     # The low-level ablation ladder (issue 16): every row in one process, ROW_S seconds each.
+    # Tracing holds the GIL (about 20 s a program on the CPU here, 4 programs a row), so rows
+    # traced side by side all finish late; THREADS 3 readies the first rows early and lets the
+    # later ones trace while those train.
     timeout -k 20 "${ABLATION_S:-540}" "$py" benchmarks/low_level_ablation.py \
-        --seconds "${ROW_S:-25}" ${ROWS:+--only "$ROWS"} --json "$OUT/low_level_ablation.json" \
+        --seconds "${ROW_S:-25}" ${ROWS:+--only "$ROWS"} --threads "${THREADS:-3}" \
+        --json "$OUT/low_level_ablation.json" \
         2>&1 | tee "$OUT/ablation.log"
     ;;
 stress)

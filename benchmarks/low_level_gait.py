@@ -1,0 +1,251 @@
+"""How a low-level policy moves and falls: its direction of travel against the goal's bearing.
+
+Runs the trials ``mjxwalk.evaluate --seed S --goal-distance D`` runs (the same start states,
+goals and greedy actions: ``evaluation.make_rollout``'s ``start`` and the same per-step keys) and
+records, every env step, the whole robot's centre of mass and the pelvis's pose. For each trial's
+first episode it reports:
+
+- ``bearing_deg``: where the goal lay from the start heading (the pelvis's x axis, Atlas's
+  forward), positive to the left;
+- ``travel_bearing_deg`` and ``travelled_m``: where the CoM went, net, from the same heading;
+- ``v_forward`` and ``v_left``: the CoM's mean velocity in the pelvis's heading frame, so a
+  negative ``v_forward`` is moving backwards, whatever the direction of the goal;
+- ``yaw_change_deg``: how far the pelvis turned;
+- ``fall_direction``: for a fall, where the torso leaned at the end (forward, backward, left or
+  right of the heading).
+
+The summary groups the trials by bearing: ahead (within 60 degrees), side (60 to 120) and behind
+(over 120), with goals, falls and the mean body-frame velocity of each.
+
+    python benchmarks/low_level_gait.py --run-dir runs/walk --trials 32 --json gait.json
+
+It needs a run folder with a checkpoint of a low-level config. On a CPU 32 trials of 10 s take
+about 3 minutes, the compile included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+import mjxwalk  # noqa: E402, F401  (first: it imports mujoco.mjx without the Warp noise)
+
+# isort: split
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from updates_per_second import git_commit  # noqa: E402  (benchmarks/ is the script's folder)
+
+from mjxwalk import render  # noqa: E402
+from mjxwalk.errors import UserError  # noqa: E402
+from mjxwalk.evaluation import rollout as rollout_lib  # noqa: E402
+from mjxwalk.evaluation import run as run_lib  # noqa: E402
+from mjxwalk.jax_setup import enable_compilation_cache  # noqa: E402
+
+#: Bearing sectors of the summary, by the goal's absolute bearing from the start heading.
+SECTORS = (("ahead", 0.0, 60.0), ("side", 60.0, 120.0), ("behind", 120.0, 180.0 + 1e-9))
+#: The start and the last moments of a trial are left out of its mean velocity: the first
+#: actions from a standstill, and the fall itself.
+SKIP_START_S, SKIP_END_S = 0.5, 0.6
+
+
+def heading_frame(pelvis_xmat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(yaw, forward, left)`` of pelvis rotation matrices (..., 3, 3): the heading angle (rad)
+    of the pelvis's x axis in the floor plane, and the unit forward and left vectors (..., 2)."""
+    forward = pelvis_xmat[..., :2, 0]
+    forward = forward / np.linalg.norm(forward, axis=-1, keepdims=True)
+    left = np.stack([-forward[..., 1], forward[..., 0]], axis=-1)
+    return np.arctan2(forward[..., 1], forward[..., 0]), forward, left
+
+
+def wrap_degrees(angle_rad) -> np.ndarray:
+    """An angle in radians as degrees in [-180, 180)."""
+    return (np.degrees(angle_rad) + 180.0) % 360.0 - 180.0
+
+
+def bearing_degrees(origin: np.ndarray, target: np.ndarray, yaw: float) -> float:
+    """Where ``target`` (x, y) lies from ``origin`` seen from the heading ``yaw``, positive to
+    the left, in degrees."""
+    d = np.asarray(target, float) - np.asarray(origin, float)
+    return float(wrap_degrees(np.arctan2(d[1], d[0]) - yaw))
+
+
+def fall_direction(torso_xmat: np.ndarray, forward: np.ndarray, left: np.ndarray) -> str:
+    """Which way the torso leans from the heading: the largest of its up axis's components."""
+    up = torso_xmat[:2, 2]
+    lean = {
+        "forward": up @ forward,
+        "backward": -(up @ forward),
+        "left": up @ left,
+        "right": -(up @ left),
+    }
+    return max(lean, key=lean.get)
+
+
+def trial_summary(trace: dict, i: int, period: float) -> dict:
+    """One trial's row from the host arrays of ``record`` (time-major, trial ``i``)."""
+    ended = np.flatnonzero(trace["ended"][:, i])
+    last = int(ended[0]) if len(ended) else trace["ended"].shape[0] - 1
+    # row t is the state before step t. The step that ends an episode auto-resets the env, so
+    # the last pose kept is the one before it (one command period before the end).
+    com = trace["com"][: last + 1, i, :2]
+    yaw, forward, left = heading_frame(trace["pelvis_xmat"][: last + 1, i])
+    yaw0 = float(yaw[0])
+    fell, goal = bool(trace["fell"][last, i]), bool(trace["goal"][last, i])
+    a = int(round(SKIP_START_S / period))
+    b = max(a + 1, last - int(round(SKIP_END_S / period)))
+    velocity = np.diff(com, axis=0) / period  # (last, 2): over step t
+    v_forward = np.sum(velocity[a:b] * forward[a:b], axis=-1)
+    v_left = np.sum(velocity[a:b] * left[a:b], axis=-1)
+    net = com[-1] - com[0]
+    return {
+        "trial": i,
+        "end": "fell" if fell else "goal" if goal else "open",
+        "time_s": (last + 1) * period if len(ended) else None,
+        "bearing_deg": bearing_degrees(com[0], trace["goal_xy"][i], yaw0),
+        "travel_bearing_deg": float(wrap_degrees(np.arctan2(net[1], net[0]) - yaw0)),
+        "travelled_m": float(np.linalg.norm(net)),
+        "v_forward": float(np.mean(v_forward)) if len(v_forward) else None,
+        "v_left": float(np.mean(v_left)) if len(v_left) else None,
+        "backward_share": float(np.mean(v_forward < 0)) if len(v_forward) else None,
+        "yaw_change_deg": float(np.degrees(np.unwrap(yaw)[-1] - yaw0)),
+        "fall_direction": (
+            fall_direction(trace["torso_xmat"][last, i], forward[-1], left[-1]) if fell else None
+        ),
+    }
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Goals, falls and the mean body-frame velocity of each bearing sector, and every fall's
+    direction."""
+    out = {}
+    for name, lo, hi in SECTORS:
+        group = [r for r in rows if lo <= abs(r["bearing_deg"]) < hi]
+        v = [r["v_forward"] for r in group if r["v_forward"] is not None]
+        out[name] = {
+            "trials": len(group),
+            "goals": sum(r["end"] == "goal" for r in group),
+            "falls": sum(r["end"] == "fell" for r in group),
+            "v_forward_mean": float(np.mean(v)) if v else None,
+            "moving_backward": sum(x < 0 for x in v),
+        }
+    directions = [r["fall_direction"] for r in rows if r["fall_direction"]]
+    out["fall_directions"] = {d: directions.count(d) for d in sorted(set(directions))}
+    errors = [
+        abs(wrap_degrees(np.radians(r["travel_bearing_deg"] - r["bearing_deg"]))) for r in rows
+    ]
+    out["travel_vs_goal_bearing_deg_median"] = float(np.median(errors)) if errors else None
+    return out
+
+
+def record(policy, trials: int, max_steps: int, seed: int, log=print) -> tuple[dict, float]:
+    """Steps the evaluation's trials until every first episode has ended (or ``max_steps``),
+    keeping the CoM and the pelvis's and torso's poses before every step."""
+    trainer, env = policy.trainer, policy.trainer.env
+    atlas = env.atlas
+    every = render.frame_interval(env.substeps, env.dt)  # as the evaluation steps
+    rollout = rollout_lib.make_rollout(trainer, trials, max_steps, every)
+    carry = jax.jit(rollout.start)(jax.random.PRNGKey(seed), jnp.int32(0))
+    state, act_key = carry["state"], carry["act_key"]
+
+    def pose(s):
+        return {
+            "com": s.data.subtree_com[:, 0],
+            "pelvis_xmat": s.data.xmat[:, atlas.pelvis_body],
+            "torso_xmat": s.data.xmat[:, atlas.torso_body],
+        }
+
+    @jax.jit
+    def step(params, s, t):
+        # the evaluation's own keys and step (mjxwalk.evaluation.rollout), greedy
+        acted = trainer.act(params, s, jax.random.fold_in(act_key, t), t, explore_on=False)
+        new, _ = jax.vmap(lambda s_, a, d: env.step_traced(s_, a, every, d))(
+            s, acted.action, acted.attempted
+        )
+        flags = {
+            "ended": new.terminal | new.truncated | new.invalid,
+            "fell": new.info.fell,
+            "goal": new.info.reached_goal,
+        }
+        return new, pose(s), flags
+
+    began, poses, flags, ended = time.monotonic(), [], [], np.zeros(trials, bool)
+    for t in range(max_steps):
+        state, before, flag = step(policy.params, state, jnp.int32(t))
+        poses.append(jax.tree.map(np.asarray, before))
+        flags.append(jax.tree.map(np.asarray, flag))
+        if t == 0:
+            log(f"compiled and stepped once in {time.monotonic() - began:.0f} s", flush=True)
+        ended |= flags[-1]["ended"]
+        if ended.all():
+            break
+    trace = {k: np.stack([p[k] for p in poses]) for k in poses[0]}
+    trace.update({k: np.stack([f[k] for f in flags]) for k in flags[0]})
+    trace["goal_xy"] = np.asarray(carry["goal"])
+    return trace, time.monotonic() - began
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run-dir", required=True, help="a low-level run folder")
+    parser.add_argument("--step", type=int, help="checkpoint step (default: the latest)")
+    parser.add_argument("--trials", type=int, default=32)
+    parser.add_argument("--seed", type=int, default=0, help="as mjxwalk.evaluate's --seed")
+    parser.add_argument("--goal-distance", type=float, default=5.0)
+    parser.add_argument("--max-seconds", type=float, default=10.0, help="cap on each trial")
+    parser.add_argument("--json", help="write the rows and the summary here")
+    args = parser.parse_args(argv)
+    if args.trials < 1 or args.max_seconds <= 0:
+        parser.error("--trials must be at least 1 and --max-seconds positive")
+    try:
+        cfg = run_lib.load_config(args.run_dir, jax.default_backend())
+        if cfg.phase != "low_level":
+            raise UserError(f"{args.run_dir} is a {cfg.phase} run; this reads low-level runs")
+        cfg = run_lib.with_goal_distance(cfg, args.goal_distance)
+        enable_compilation_cache()
+        policy = run_lib.load_policy(args.run_dir, cfg, args.step)
+    except UserError as err:
+        print(f"low_level_gait.py: {err}", file=sys.stderr)
+        return 2
+    env = policy.trainer.env
+    max_steps = rollout_lib.eval_steps(args.max_seconds, env.max_steps * env.period, env.period)
+    print(
+        f"{args.trials} trials of checkpoint {policy.step} ({policy.updates} updates), seed"
+        f" {args.seed}, goals {args.goal_distance:g} m away, up to {max_steps} actions",
+        flush=True,
+    )
+    trace, seconds = record(policy, args.trials, max_steps, args.seed)
+    rows = [trial_summary(trace, i, env.period) for i in range(args.trials)]
+    summary = summarise(rows)
+    for r in rows:
+        print(json.dumps(r))
+    print(json.dumps(summary, indent=1))
+    if args.json:
+        report = {
+            "run_dir": args.run_dir,
+            "checkpoint": policy.step,
+            "updates": policy.updates,
+            "device": jax.devices()[0].device_kind,
+            "jax": jax.__version__,
+            "python": platform.python_version(),
+            "commit": git_commit(),
+            "seed": args.seed,
+            "goal_distance": args.goal_distance,
+            "max_seconds": max_steps * env.period,
+            "seconds": seconds,
+            "trials": rows,
+            "summary": summary,
+        }
+        Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

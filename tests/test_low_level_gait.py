@@ -1,0 +1,97 @@
+"""benchmarks/low_level_gait.py's geometry against hand values: headings, bearings, the
+body-frame velocity of a trial and the way a fall leans. No physics: a hand-made trace."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+from tests.conftest import REPO
+
+
+@pytest.fixture(scope="module")
+def gait():
+    sys.path.insert(0, str(REPO / "benchmarks"))  # the script imports from its own folder
+    try:
+        import low_level_gait
+    finally:
+        sys.path.remove(str(REPO / "benchmarks"))
+    return low_level_gait
+
+
+def yaw_matrix(yaw: float, pitch: float = 0.0) -> np.ndarray:
+    """A body rotation: ``yaw`` about z, then ``pitch`` about the body's y axis (positive pitch
+    leans the body's z axis towards its x axis: forward)."""
+    cz, sz, cy, sy = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    return rz @ ry
+
+
+def test_heading_frame_and_bearing(gait):
+    yaw, forward, left = gait.heading_frame(yaw_matrix(np.pi / 2)[None])
+    np.testing.assert_allclose(yaw, [np.pi / 2])
+    np.testing.assert_allclose(forward, [[0.0, 1.0]], atol=1e-12)
+    np.testing.assert_allclose(left, [[-1.0, 0.0]], atol=1e-12)
+    # facing +y, a goal at -x is 90 degrees to the left, one at +x 90 to the right
+    assert gait.bearing_degrees([0, 0], [-3, 0], np.pi / 2) == pytest.approx(90.0)
+    assert gait.bearing_degrees([0, 0], [3, 0], np.pi / 2) == pytest.approx(-90.0)
+    assert gait.bearing_degrees([1, 1], [1, -4], np.pi / 2) == pytest.approx(-180.0)
+    assert gait.wrap_degrees(np.radians(190.0)) == pytest.approx(-170.0)
+
+
+@pytest.mark.parametrize(
+    "yaw, pitch, want",
+    [(0.0, 0.5, "forward"), (0.0, -0.5, "backward"), (np.pi / 2, 0.5, "forward")],
+)
+def test_fall_direction_is_the_lean_from_the_heading(gait, yaw, pitch, want):
+    _, forward, left = gait.heading_frame(yaw_matrix(yaw))
+    assert gait.fall_direction(yaw_matrix(yaw, pitch), forward, left) == want
+    # the same torso seen from a heading turned a quarter to the right leans to the left
+    _, forward, left = gait.heading_frame(yaw_matrix(yaw - np.pi / 2))
+    side = {"forward": "left", "backward": "right"}[want]
+    assert gait.fall_direction(yaw_matrix(yaw, pitch), forward, left) == side
+
+
+def test_a_trial_backing_towards_a_goal_behind_it(gait):
+    """Facing +x, the goal 5 m behind at -x; the CoM backs at 0.8 m/s for 3 s and falls."""
+    period, steps = 0.02, 150
+    t = np.arange(steps + 1) * period
+    com = np.zeros((steps + 1, 2, 3))
+    com[:, 0, 0] = -0.8 * t
+    trace = {
+        "com": com,
+        "pelvis_xmat": np.broadcast_to(yaw_matrix(0.0), (steps + 1, 2, 3, 3)).copy(),
+        "torso_xmat": np.broadcast_to(yaw_matrix(0.0, -1.0), (steps + 1, 2, 3, 3)).copy(),
+        "ended": np.zeros((steps, 2), bool),
+        "fell": np.zeros((steps, 2), bool),
+        "goal": np.zeros((steps, 2), bool),
+        "goal_xy": np.array([[-5.0, 0.0], [0.0, 5.0]]),
+    }
+    trace["ended"][steps - 1, 0] = trace["fell"][steps - 1, 0] = True
+    row = gait.trial_summary(trace, 0, period)
+    assert row["end"] == "fell" and row["time_s"] == pytest.approx(3.0)
+    assert row["bearing_deg"] == pytest.approx(-180.0)
+    assert row["travel_bearing_deg"] == pytest.approx(-180.0)
+    # the last pose kept is the one before the ending step: 149 steps of 0.016 m
+    assert row["travelled_m"] == pytest.approx(0.8 * 149 * period)
+    assert row["v_forward"] == pytest.approx(-0.8) and row["v_left"] == pytest.approx(0.0)
+    assert row["backward_share"] == 1.0 and row["yaw_change_deg"] == pytest.approx(0.0)
+    assert row["fall_direction"] == "backward"
+    # trial 1 stood still to the end with its goal to the left
+    still = gait.trial_summary(trace, 1, period)
+    assert (still["end"], still["time_s"], still["fall_direction"]) == ("open", None, None)
+    assert still["bearing_deg"] == pytest.approx(90.0) and still["v_forward"] == 0.0
+
+    summary = gait.summarise([row, still])
+    assert summary["behind"] == {
+        "trials": 1,
+        "goals": 0,
+        "falls": 1,
+        "v_forward_mean": pytest.approx(-0.8),
+        "moving_backward": 1,
+    }
+    assert summary["side"]["trials"] == 1 and summary["ahead"]["trials"] == 0
+    assert summary["fall_directions"] == {"backward": 1}
