@@ -6,7 +6,8 @@ train one after another as soon as their programs are ready, so later rows compi
 ones train. Each trains for the same wall-clock budget, and each policy is
 evaluated greedily on the same trials: goals exactly ``--goal-distance`` m away in uniformly
 random directions, from the same start poses (the same seed). Rows are cumulative: row k is row
-k - 1 plus one ingredient, and the last row is configs/low_level_walk.yaml itself.
+k - 1 plus one ingredient, and the last row is configs/low_level_walk.yaml itself. The rows
+after it (``BEYOND``) are candidates measured against the walk config in the same run.
 
     python benchmarks/low_level_ablation.py --seconds 40 --json ablation.json        # a GPU
     python benchmarks/low_level_ablation.py --quick                                  # CPU smoke
@@ -93,6 +94,14 @@ INGREDIENTS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 
 
+#: Rows past the ladder: the walk config (its last row) plus one more ingredient each, literal
+#: ``key=value`` overrides, so that a candidate is measured against the walk config in one run
+#: (``--only 8,9``).
+BEYOND: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("walk config +progress facing the goal", ("reward.progress_facing=true",)),
+)
+
+
 def _get(raw: dict, dotted: str):
     node = raw
     for key in dotted.split("."):
@@ -115,6 +124,13 @@ def ladder(rows: int | None = None) -> list[tuple[str, list[str]]]:
         keys = keys + list(added)
         out.append((name, [PAPER_CHUNK, *(f"{k}={json.dumps(_get(walk, k))}" for k in keys)]))
     return out
+
+
+def all_rows() -> list[tuple[str, list[str]]]:
+    """The whole ladder, then the ``BEYOND`` rows on top of its last (the walk config)."""
+    rows = ladder()
+    walk = rows[-1][1]
+    return rows + [(name, [*walk, *added]) for name, added in BEYOND]
 
 
 def build(name: str, overrides: list[str], extra: list[str], backend: str):
@@ -203,7 +219,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=40.0, help="training budget per row")
     parser.add_argument("--rows", type=int, help="only the first ROWS rows of the ladder")
-    parser.add_argument("--only", help="comma-separated row indices to run (default: all)")
+    parser.add_argument(
+        "--only", help="comma-separated row indices to run (default: all; 9 on are BEYOND's)"
+    )
     parser.add_argument("--trials", type=int, default=100, help="evaluation trials per row")
     parser.add_argument("--eval-seconds", type=float, default=20.0, help="cap on each trial")
     parser.add_argument("--goal-distance", type=float, default=5.0)
@@ -226,7 +244,7 @@ def main(argv=None) -> int:
         args.trials, args.eval_seconds, args.seconds = 4, 1.0, 1.0
     enable_compilation_cache()
     backend = jax.default_backend()
-    variants = ladder(args.rows)
+    variants = ladder(args.rows) if args.rows else all_rows()
     if args.only:
         keep = {int(i) for i in args.only.split(",")}
         variants = [v for i, v in enumerate(variants) if i in keep]

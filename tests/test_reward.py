@@ -160,3 +160,17 @@ def test_terms_are_vmappable_and_jittable():
     out = fn(jnp.linspace(0, 100, batch), jnp.linspace(0, 10, batch))
     np.testing.assert_allclose(out["time"], 60 - 0.1 * np.linspace(0, 100, batch), rtol=1e-6)
     np.testing.assert_allclose(out["distance"], 15 * (1 - np.linspace(0, 1, batch)), atol=1e-5)
+
+
+def test_progress_facing_reads_the_goal_bearing_of_the_step():
+    """reward_terms hands Eq. 12's angle to the progress term: the same 0.25 m/s approach pays
+    75 facing the goal and nothing backing towards it, while every other term is unchanged."""
+    cfg = RewardConfig(progress=150.0, progress_speed=0.5, progress_facing=True)
+    step = dict(distance=jnp.float32(4.995), previous_distance=jnp.float32(5.0), period=0.02)
+    facing = terms(cfg=cfg, angle=jnp.float32(0.0), **step)
+    backing = terms(cfg=cfg, angle=jnp.float32(math.pi), **step)
+    assert float(facing["progress"]) == pytest.approx(75.0, rel=1e-4)
+    assert float(backing["progress"]) == pytest.approx(0.0, abs=1e-4)
+    assert float(facing["angle"]) == 15.0 and float(backing["angle"]) == 7.5
+    for name in ("time", "distance", "gradual", "stability", "joint_angle", "joint_torque"):
+        assert float(facing[name]) == float(backing[name])

@@ -169,6 +169,33 @@ def test_progress_term_by_hand():
     assert float(reward.progress_reward(5.0, 5.01, 0.02, cfg)) == pytest.approx(-150.0, rel=1e-4)
 
 
+@pytest.mark.parametrize(
+    "angle, want",
+    [(0.0, 75.0), (np.pi / 3, 37.5), (-np.pi / 3, 37.5), (np.pi / 2, 0.0), (np.pi, 0.0)],
+)
+def test_progress_facing_pays_an_approach_by_the_cosine_of_the_bearing(angle, want):
+    cfg = RewardConfig(progress=150.0, progress_speed=0.5, progress_facing=True)
+    # 0.25 m/s towards the goal: 75 facing it, half that at 60 degrees, nothing from beside or
+    # behind (backing towards it)
+    paid = float(reward.progress_reward(5.0, 4.995, 0.02, cfg, jnp.float32(angle)))
+    assert paid == pytest.approx(want, rel=1e-4, abs=1e-4)
+    # a step away costs in full whichever way the robot faces
+    away = float(reward.progress_reward(5.0, 5.01, 0.02, cfg, jnp.float32(angle)))
+    assert away == pytest.approx(-150.0, rel=1e-4)
+    # the same step without the option pays 75 whatever the bearing
+    plain = RewardConfig(progress=150.0, progress_speed=0.5)
+    assert float(reward.progress_reward(5.0, 4.995, 0.02, plain, jnp.float32(angle))) == (
+        pytest.approx(75.0, rel=1e-4)
+    )
+
+
+def test_progress_facing_needs_the_progress_term_and_a_bearing():
+    with pytest.raises(ConfigError, match="progress_facing needs config.reward.progress"):
+        RewardConfig(progress_facing=True).validate("config.reward")
+    with pytest.raises(ValueError, match="bearing"):
+        reward.progress_reward(5.0, 4.9, 0.02, RewardConfig(progress=1.0, progress_facing=True))
+
+
 def test_progress_term_joins_the_total_only_when_weighted():
     paper, walk = RewardConfig(), RewardConfig(progress=150.0)
     assert reward.term_names(paper) == reward.TERMS and paper.max_total == 150.0
@@ -328,3 +355,9 @@ def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config()
     for key in ("total_updates", "save_replay", "save_env_state"):
         last["train"].pop(key), walk["train"].pop(key)
     assert last == walk
+    # the rows beyond are the walk config's row plus their own keys, after the ladder
+    every = ablation.all_rows()
+    assert every[: len(rows)] == rows and len(every) == len(rows) + len(ablation.BEYOND)
+    (name, facing), *_ = every[len(rows) :]
+    assert facing == [*rows[-1][1], "reward.progress_facing=true"]
+    assert config_lib.load(ablation.PAPER, facing).reward.progress_facing is True

@@ -173,6 +173,11 @@ class RewardConfig:
     # progress], full at ``progress_speed`` m/s. 0 (the paper) leaves the term out altogether.
     progress: float = 0.0
     progress_speed: float = 0.5  # m/s towards the goal that earns the whole progress weight
+    # Beyond the paper: an approach pays only as far as the pelvis faces the goal (times the
+    # cosine of the goal's bearing, nothing from beside or behind); moving away costs in full.
+    # Without it the walk config's policy backs and sidesteps towards goals behind it and falls
+    # (benchmarks/RESULTS.md, "How the walk falls").
+    progress_facing: bool = False
 
     #: The fields holding each term's best value (the time term's is its start value).
     TERM_MAXIMA = (
@@ -205,6 +210,8 @@ class RewardConfig:
         _check_range(where, "scale", self.scale, 1e-6, 1e3)
         if self.max_total <= 0:
             raise ConfigError(f"{where}: the reward weights must not all be 0")
+        if self.progress_facing and self.progress <= 0:
+            raise ConfigError(f"{where}.progress_facing needs {where}.progress above 0")
 
 
 ACTIVATIONS = ("relu", "tanh", "elu", "gelu", "swish")

@@ -51,16 +51,28 @@ def angle_reward(angle: jax.Array, cfg: RewardConfig) -> jax.Array:
 
 
 def progress_reward(
-    previous_distance: jax.Array, distance: jax.Array, period: float, cfg: RewardConfig
+    previous_distance: jax.Array,
+    distance: jax.Array,
+    period: float,
+    cfg: RewardConfig,
+    angle: jax.Array | None = None,
 ) -> jax.Array:
     """Beyond the paper: the speed towards the goal over the last control step, as a share of
     ``progress_speed``, times ``progress``; in [-progress, progress].
 
     Eq. 11 pays where the robot stands, which changes by a few millimetres a step at 50 Hz; this
     pays each step's approach, so a step towards the goal is worth more than standing still.
+    With ``progress_facing`` an approach is paid times ``max(cos(angle), 0)``, ``angle`` being
+    the goal's bearing from the pelvis heading (Eq. 12's theta): walking at the goal pays in
+    full, backing or sidestepping towards it nothing. A step away costs in full either way.
     """
     speed = (previous_distance - distance) / period
-    return jnp.clip(cfg.progress * speed / cfg.progress_speed, -cfg.progress, cfg.progress)
+    paid = jnp.clip(cfg.progress * speed / cfg.progress_speed, -cfg.progress, cfg.progress)
+    if not cfg.progress_facing:
+        return paid
+    if angle is None:
+        raise ValueError("progress_facing needs the goal's bearing (angle)")
+    return jnp.where(paid > 0, paid * jnp.maximum(jnp.cos(angle), 0.0), paid)
 
 
 def direction_switches(directions: jax.Array, previous: jax.Array) -> jax.Array:
@@ -164,7 +176,7 @@ def reward_terms(
     if cfg.progress > 0:
         if previous_distance is None or period is None:
             raise ValueError("the progress term needs previous_distance and period")
-        terms["progress"] = progress_reward(previous_distance, distance, period, cfg)
+        terms["progress"] = progress_reward(previous_distance, distance, period, cfg, angle)
     return terms
 
 
