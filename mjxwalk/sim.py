@@ -16,6 +16,19 @@ from mujoco import mjx
 
 from mjxwalk.atlas import Atlas
 
+#: ``mjx.step`` and ``mjx.forward`` as jitted functions of (model, data). Inside a traced
+#: program a call to one is traced once per process for each model and data shape, and every
+#: later program reuses that trace (JAX caches it by function and argument types), where MJX's
+#: Python would otherwise be traced again each time: for the chunk's step and its auto-reset,
+#: the trainer's init, each evaluation rollout and each row of an ablation. Tracing holds the
+#: GIL; on the 2-core CPU the low-level programs of a walk-config row traced in 39.5 s before and
+#: 7.3 s after (the first row of a process 51.7 and 28.5 s). The low-level env's results are
+#: bitwise the same (``tests/test_physics_calls.py``). The step generator keeps ``mjx.step`` inline: there
+#: the call changed XLA's float results (qvel by up to 0.4 after one action, on the CPU), which
+#: its tests and measured falls pin.
+physics_step = jax.jit(mjx.step)
+physics_forward = jax.jit(mjx.forward)
+
 
 def perturbed_stand(
     mj_model: mujoco.MjModel,
@@ -61,7 +74,7 @@ def jittered_state(mjx_model, qpos0, ctrl0, qpos_adr, joint_range, key, joint_no
     noise = jax.random.uniform(key, (qpos_adr.shape[0],), minval=-1.0, maxval=1.0)
     angles = jnp.clip(qpos0[qpos_adr] + joint_noise * noise, joint_range[:, 0], joint_range[:, 1])
     data = mjx.make_data(mjx_model).replace(qpos=qpos0.at[qpos_adr].set(angles), ctrl=ctrl0)
-    return mjx.forward(mjx_model, data)
+    return physics_forward(mjx_model, data)
 
 
 @functools.partial(jax.jit, static_argnames=("batch",))

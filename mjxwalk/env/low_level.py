@@ -33,6 +33,7 @@ from flax import struct
 from mujoco import mjx
 
 from mjxwalk import config as config_lib
+from mjxwalk import sim
 from mjxwalk.config import Config
 from mjxwalk.env import actions, base, episode, observe, reward
 from mjxwalk.env.scene import Scene
@@ -128,7 +129,7 @@ class LowLevelEnv:
         """
 
         def substep(d, _):
-            return mjx.step(self.mjx_model, d), None
+            return sim.physics_step(self.mjx_model, d), None
 
         if every is None:
             # step's own program: one flat scan, exactly as before tracing existed
@@ -144,7 +145,7 @@ class LowLevelEnv:
         # mjx.step leaves the derived quantities (body poses, contacts, forces, accelerations) at
         # the state before its last integration; one forward pass (about 1% of the 100 steps)
         # makes everything the observation reads belong to the final qpos and qvel.
-        return mjx.forward(self.mjx_model, data), trace
+        return sim.physics_forward(self.mjx_model, data), trace
 
     def _rewards(self, features, directions, previous, time_s, start_distance, prev_distance):
         t = self.tables
