@@ -1,9 +1,9 @@
 """How a low-level policy moves and falls: its direction of travel against the goal's bearing.
 
-Runs the trials ``mjxwalk.evaluate --seed S --goal-distance D`` runs (the same start states,
-goals and greedy actions: ``evaluation.make_rollout``'s ``start`` and the same per-step keys) and
-records, every env step, the whole robot's centre of mass and the pelvis's pose. For each trial's
-first episode it reports:
+Runs the trials ``mjxwalk.evaluate --seed S --goal-distance D`` runs, with the evaluation's own
+rollout (``evaluation.make_rollout``) one env step a call, and records before every step the
+whole robot's centre of mass and the pelvis's and torso's poses. For each trial's first episode
+it reports:
 
 - ``bearing_deg``: where the goal lay from the start heading (the pelvis's x axis, Atlas's
   forward), positive to the left;
@@ -90,15 +90,17 @@ def fall_direction(torso_xmat: np.ndarray, forward: np.ndarray, left: np.ndarray
 
 
 def trial_summary(trace: dict, i: int, period: float) -> dict:
-    """One trial's row from the host arrays of ``record`` (time-major, trial ``i``)."""
-    ended = np.flatnonzero(trace["ended"][:, i])
-    last = int(ended[0]) if len(ended) else trace["ended"].shape[0] - 1
-    # row t is the state before step t. The step that ends an episode auto-resets the env, so
-    # the last pose kept is the one before it (one command period before the end).
+    """One trial's row from the host arrays of ``record``: poses time-major (row t is the state
+    before step t), outcomes per trial (its first episode's)."""
+    rows = trace["com"].shape[0]
+    ended = bool(trace["ended"][i])
+    # The step that ends an episode auto-resets the env, so the last pose kept is the one before
+    # it (one command period before the end).
+    last = min(int(trace["steps"][i]), rows) - 1
     com = trace["com"][: last + 1, i, :2]
     yaw, forward, left = heading_frame(trace["pelvis_xmat"][: last + 1, i])
     yaw0 = float(yaw[0])
-    fell, goal = bool(trace["fell"][last, i]), bool(trace["goal"][last, i])
+    fell, goal = ended and bool(trace["fell"][i]), ended and bool(trace["goal"][i])
     a = int(round(SKIP_START_S / period))
     b = max(a + 1, last - int(round(SKIP_END_S / period)))
     velocity = np.diff(com, axis=0) / period  # (last, 2): over step t
@@ -108,7 +110,7 @@ def trial_summary(trace: dict, i: int, period: float) -> dict:
     return {
         "trial": i,
         "end": "fell" if fell else "goal" if goal else "open",
-        "time_s": (last + 1) * period if len(ended) else None,
+        "time_s": (last + 1) * period if ended else None,
         "bearing_deg": bearing_degrees(com[0], trace["goal_xy"][i], yaw0),
         "travel_bearing_deg": float(wrap_degrees(np.arctan2(net[1], net[0]) - yaw0)),
         "travelled_m": float(np.linalg.norm(net)),
@@ -146,49 +148,42 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def record(policy, trials: int, max_steps: int, seed: int, log=print) -> tuple[dict, float]:
-    """Steps the evaluation's trials until every first episode has ended (or ``max_steps``),
-    keeping the CoM and the pelvis's and torso's poses before every step."""
+    """Runs the evaluation's own rollout (``evaluation.make_rollout``, the program
+    ``mjxwalk.evaluate`` compiles, so a persistent compilation cache serves both) one env step a
+    call until every first episode has ended or ``max_steps``, keeping the CoM and the pelvis's
+    and torso's poses before every step."""
     trainer, env = policy.trainer, policy.trainer.env
     atlas = env.atlas
-    every = render.frame_interval(env.substeps, env.dt)  # as the evaluation steps
+    every = render.frame_interval(env.substeps, env.dt)  # the evaluation's own rollout
     rollout = rollout_lib.make_rollout(trainer, trials, max_steps, every)
     carry = jax.jit(rollout.start)(jax.random.PRNGKey(seed), jnp.int32(0))
-    state, act_key = carry["state"], carry["act_key"]
-
-    def pose(s):
-        return {
-            "com": s.data.subtree_com[:, 0],
-            "pelvis_xmat": s.data.xmat[:, atlas.pelvis_body],
-            "torso_xmat": s.data.xmat[:, atlas.torso_body],
-        }
+    advance = jax.jit(rollout.advance)
 
     @jax.jit
-    def step(params, s, t):
-        # the evaluation's own keys and step (mjxwalk.evaluation.rollout), greedy
-        acted = trainer.act(params, s, jax.random.fold_in(act_key, t), t, explore_on=False)
-        new, _ = jax.vmap(lambda s_, a, d: env.step_traced(s_, a, every, d))(
-            s, acted.action, acted.attempted
-        )
-        flags = {
-            "ended": new.terminal | new.truncated | new.invalid,
-            "fell": new.info.fell,
-            "goal": new.info.reached_goal,
+    def pose(data):
+        return {
+            "com": data.subtree_com[:, 0],
+            "pelvis_xmat": data.xmat[:, atlas.pelvis_body],
+            "torso_xmat": data.xmat[:, atlas.torso_body],
         }
-        return new, pose(s), flags
 
-    began, poses, flags, ended = time.monotonic(), [], [], np.zeros(trials, bool)
+    began, poses = time.monotonic(), []
     for t in range(max_steps):
-        state, before, flag = step(policy.params, state, jnp.int32(t))
-        poses.append(jax.tree.map(np.asarray, before))
-        flags.append(jax.tree.map(np.asarray, flag))
+        poses.append(jax.tree.map(np.asarray, pose(carry["state"].data)))
+        carry = advance(policy.params, carry, jnp.int32(t + 1))
         if t == 0:
             log(f"compiled and stepped once in {time.monotonic() - began:.0f} s", flush=True)
-        ended |= flags[-1]["ended"]
-        if ended.all():
+        if bool(jnp.all(carry["outcome"]["ended"])):
             break
     trace = {k: np.stack([p[k] for p in poses]) for k in poses[0]}
-    trace.update({k: np.stack([f[k] for f in flags]) for k in flags[0]})
-    trace["goal_xy"] = np.asarray(carry["goal"])
+    outcome = jax.tree.map(np.asarray, carry["outcome"])
+    trace.update(
+        steps=outcome["steps"],
+        ended=outcome["ended"],
+        fell=outcome["fell"],
+        goal=outcome["reached_goal"],
+        goal_xy=np.asarray(carry["goal"]),
+    )
     return trace, time.monotonic() - began
 
 
@@ -198,17 +193,20 @@ def main(argv=None) -> int:
     parser.add_argument("--step", type=int, help="checkpoint step (default: the latest)")
     parser.add_argument("--trials", type=int, default=32)
     parser.add_argument("--seed", type=int, default=0, help="as mjxwalk.evaluate's --seed")
-    parser.add_argument("--goal-distance", type=float, default=5.0)
+    parser.add_argument(
+        "--goal-distance", type=float, default=5.0, help="m, as mjxwalk.evaluate's; 0: the run's"
+    )
     parser.add_argument("--max-seconds", type=float, default=10.0, help="cap on each trial")
     parser.add_argument("--json", help="write the rows and the summary here")
     args = parser.parse_args(argv)
-    if args.trials < 1 or args.max_seconds <= 0:
-        parser.error("--trials must be at least 1 and --max-seconds positive")
+    if args.trials < 1 or args.max_seconds <= 0 or args.goal_distance < 0:
+        parser.error("--trials must be at least 1, --max-seconds positive, --goal-distance >= 0")
     try:
         cfg = run_lib.load_config(args.run_dir, jax.default_backend())
         if cfg.phase != "low_level":
             raise UserError(f"{args.run_dir} is a {cfg.phase} run; this reads low-level runs")
-        cfg = run_lib.with_goal_distance(cfg, args.goal_distance)
+        if args.goal_distance:
+            cfg = run_lib.with_goal_distance(cfg, args.goal_distance)
         enable_compilation_cache()
         policy = run_lib.load_policy(args.run_dir, cfg, args.step)
     except UserError as err:
@@ -216,9 +214,10 @@ def main(argv=None) -> int:
         return 2
     env = policy.trainer.env
     max_steps = rollout_lib.eval_steps(args.max_seconds, env.max_steps * env.period, env.period)
+    goals = f"{args.goal_distance:g} m away" if args.goal_distance else "as the run sets them"
     print(
         f"{args.trials} trials of checkpoint {policy.step} ({policy.updates} updates), seed"
-        f" {args.seed}, goals {args.goal_distance:g} m away, up to {max_steps} actions",
+        f" {args.seed}, goals {goals}, up to {max_steps} actions",
         flush=True,
     )
     trace, seconds = record(policy, args.trials, max_steps, args.seed)
@@ -237,7 +236,7 @@ def main(argv=None) -> int:
             "python": platform.python_version(),
             "commit": git_commit(),
             "seed": args.seed,
-            "goal_distance": args.goal_distance,
+            "goal_distance": args.goal_distance or None,
             "max_seconds": max_steps * env.period,
             "seconds": seconds,
             "trials": rows,

@@ -203,6 +203,31 @@ def test_table_summary_and_json_agree(evaluated):
     ]
 
 
+def test_gait_benchmark_replays_the_cli_trials(evaluated, runs, tmp_path):
+    """benchmarks/low_level_gait.py steps the evaluation's trials its own way (a jitted step a
+    call, not the rollout's loop): every trial must end as the CLI's did, at the same time,
+    with the goal where the CLI put it."""
+    sys.path.insert(0, str(REPO / "benchmarks"))  # the script imports from its own folder
+    try:
+        import low_level_gait
+    finally:
+        sys.path.remove(str(REPO / "benchmarks"))
+    out = tmp_path / "gait.json"
+    argv = ["--run-dir", str(runs["a"]), "--trials", str(EPISODES), "--max-seconds", "3"]
+    assert (
+        low_level_gait.main([*argv, "--seed", "0", "--goal-distance", "0", "--json", str(out)]) == 0
+    )
+    gait = json.loads(out.read_text())["trials"]
+    cli = evaluated["report"]["trials"]
+    assert [g["end"] for g in gait] == [
+        {"fell": "fell", "goal": "goal"}.get(c["end"], "open") for c in cli
+    ]
+    for g, c in zip(gait, cli, strict=True):
+        if g["end"] != "open":
+            assert g["time_s"] == pytest.approx(c["time_s"])
+    assert any(g["end"] == "fell" for g in gait)  # the untrained tiny policy falls within 3 s
+
+
 def test_step_loads_that_checkpoint(evaluated, runs, tmp_path):
     result = evaluate_cli(
         "--run-dir", str(runs["a"]), *TRIAL_ARGS, "--step", "4", "--json", str(tmp_path / "e.json")

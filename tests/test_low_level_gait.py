@@ -59,18 +59,19 @@ def test_a_trial_backing_towards_a_goal_behind_it(gait):
     """Facing +x, the goal 5 m behind at -x; the CoM backs at 0.8 m/s for 3 s and falls."""
     period, steps = 0.02, 150
     t = np.arange(steps + 1) * period
-    com = np.zeros((steps + 1, 2, 3))
+    com = np.zeros((steps + 1, 2, 3))  # poses before steps 0 to 150
     com[:, 0, 0] = -0.8 * t
     trace = {
         "com": com,
         "pelvis_xmat": np.broadcast_to(yaw_matrix(0.0), (steps + 1, 2, 3, 3)).copy(),
         "torso_xmat": np.broadcast_to(yaw_matrix(0.0, -1.0), (steps + 1, 2, 3, 3)).copy(),
-        "ended": np.zeros((steps, 2), bool),
-        "fell": np.zeros((steps, 2), bool),
-        "goal": np.zeros((steps, 2), bool),
+        # trial 0 fell at its 150th step; trial 1 was still going when the rollout stopped
+        "steps": np.array([steps, steps + 1]),
+        "ended": np.array([True, False]),
+        "fell": np.array([True, False]),
+        "goal": np.array([False, False]),
         "goal_xy": np.array([[-5.0, 0.0], [0.0, 5.0]]),
     }
-    trace["ended"][steps - 1, 0] = trace["fell"][steps - 1, 0] = True
     row = gait.trial_summary(trace, 0, period)
     assert row["end"] == "fell" and row["time_s"] == pytest.approx(3.0)
     assert row["bearing_deg"] == pytest.approx(-180.0)
