@@ -22,10 +22,12 @@ from mjxwalk.atlas import Atlas
 #: Python would otherwise be traced again each time: for the chunk's step and its auto-reset,
 #: the trainer's init, each evaluation rollout and each row of an ablation. Tracing holds the
 #: GIL; on the 2-core CPU the low-level programs of a walk-config row traced in 39.5 s before
-#: and 7.3 s after (the first row of a process 51.7 and 28.5 s). The low-level env's results are
-#: bitwise the same (``tests/test_physics_calls.py``). The step generator keeps ``mjx.step``
-#: inline: there the call changed XLA's float results (qvel by up to 0.4 after one action, on
-#: the CPU), which its tests and measured falls pin.
+#: and 7.3 s after (the first row of a process 51.7 and 28.5 s). The training step computes
+#: bitwise what it did, and the evaluation's traced step (``LowLevelEnv.step_traced``) now
+#: equals it bitwise, where with ``mjx.step`` inline XLA rounded the two scans differently
+#: (``tests/test_physics_calls.py``). The step generator keeps ``mjx.step`` inline: there the
+#: call changed XLA's float results (qvel by up to 0.4 after one action, on the CPU), which its
+#: tests and measured falls pin.
 physics_step = jax.jit(mjx.step)
 physics_forward = jax.jit(mjx.forward)
 
