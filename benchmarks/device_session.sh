@@ -88,9 +88,10 @@ train)
     ;;
 ablation)
     # The low-level ablation ladder (issue 16): every row in one process, ROW_S seconds each.
-    # Tracing holds the GIL (about 20 s a program on the CPU here, 4 programs a row), so rows
-    # traced side by side all finish late; THREADS 3 readies the first rows early and lets the
-    # later ones trace while those train.
+    # Tracing holds the GIL (on the CPU here about 2 s a program after a process's first since
+    # sim.physics_step, 10-20 s before), XLA's compiles do not. THREADS 3 (the default) readies
+    # the first rows early when a call holds a few rows; THREADS 8 overlaps more compiles for
+    # one call of all ten.
     timeout -k 20 "${ABLATION_S:-540}" "$py" benchmarks/low_level_ablation.py \
         --seconds "${ROW_S:-25}" ${ROWS:+--only "$ROWS"} --threads "${THREADS:-3}" \
         --json "$OUT/low_level_ablation.json" \

@@ -204,9 +204,9 @@ def test_table_summary_and_json_agree(evaluated):
 
 
 def test_gait_benchmark_replays_the_cli_trials(evaluated, runs, tmp_path):
-    """benchmarks/low_level_gait.py steps the evaluation's trials its own way (a jitted step a
-    call, not the rollout's loop): every trial must end as the CLI's did, at the same time,
-    with the goal where the CLI put it."""
+    """benchmarks/low_level_gait.py runs the evaluation's rollout one env step a call, in this
+    process, and reads the ends itself: every trial must end as the CLI's did, at the same
+    time."""
     sys.path.insert(0, str(REPO / "benchmarks"))  # the script imports from its own folder
     try:
         import low_level_gait
