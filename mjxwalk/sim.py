@@ -21,8 +21,9 @@ from mjxwalk.atlas import Atlas
 #: later program reuses that trace (JAX caches it by function and argument types), where MJX's
 #: Python would otherwise be traced again each time: for the chunk's step and its auto-reset,
 #: the trainer's init, each evaluation rollout and each row of an ablation. Tracing holds the
-#: GIL; on the 2-core CPU the low-level programs of a walk-config row traced in 39.5 s before
-#: and 7.3 s after (the first row of a process 51.7 and 28.5 s). The training step computes
+#: GIL; on the 2-core CPU the low-level programs of a walk-config row traced in about 40 s
+#: before and 7-9 s after (the first row of a process about 53 and 30 s; benchmarks/RESULTS.md,
+#: "Tracing a row's programs"). The training step computes
 #: bitwise what it did, and the evaluation's traced step (``LowLevelEnv.step_traced``) now
 #: equals it bitwise, where with ``mjx.step`` inline XLA rounded the two scans differently
 #: (``tests/test_physics_calls.py``). The step generator keeps ``mjx.step`` inline: there the
