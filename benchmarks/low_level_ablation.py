@@ -99,6 +99,11 @@ INGREDIENTS: tuple[tuple[str, tuple[str, ...]], ...] = (
 #: (``--only 8,9``).
 BEYOND: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("walk config +progress facing the goal", ("reward.progress_facing=true",)),
+    ("walk config +next goal on reaching one", ("env.on_goal=next",)),
+    (
+        "walk config +next goal +progress facing",
+        ("env.on_goal=next", "reward.progress_facing=true"),
+    ),
 )
 
 

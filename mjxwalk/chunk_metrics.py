@@ -74,6 +74,8 @@ SUMS: dict[str, tuple[Any, Callable[[Iteration], jax.Array]]] = {
     "falls": (jnp.int32, lambda i: _count(i.fell)),
     "fall_actions": (jnp.int32, lambda i: jnp.sum(jnp.where(i.fell, i.env.info.steps, 0))),
     "goals": (jnp.int32, lambda i: _count(i.finished & i.env.info.reached_goal)),
+    # every goal reached, also those an episode goes on past (``env.on_goal: next``)
+    "goals_reached": (jnp.int32, lambda i: _count(i.valid & i.env.info.reached_goal)),
     # finished episodes that reached the weight-shift milestone
     "weight_shifts": (jnp.int32, lambda i: _count(i.finished & i.env.info.weight_shifted)),
 }
@@ -173,6 +175,8 @@ def summarise(out: dict) -> dict:
         "actions_before_fall_mean": ratio(s.fall_actions, s.falls),
         "fall_rate": ratio(s.falls, s.episodes),
         "goal_rate": ratio(s.goals, s.episodes),
+        "goals_reached_chunk": int(s.goals_reached),
+        "goals_per_episode": ratio(s.goals_reached, s.episodes),
         "explored_fraction": ratio(s.explored, s.transitions + s.invalid),
         "shaped_fraction": ratio(s.shaped, s.transitions + s.invalid),
         "shaped_reward_mean": ratio(s.shaped_reward, s.shaped),

@@ -218,6 +218,16 @@ def test_goal_is_terminal_or_bootstrapped_as_configured():
     assert (bool(fall.terminal), bool(fall.truncated)) == (True, False)
 
 
+def test_a_goal_ends_nothing_with_on_goal_next():
+    data = types.SimpleNamespace(qpos=jnp.zeros(3), qvel=jnp.zeros(3))
+    at_goal = types.SimpleNamespace(fallen=jnp.bool_(False), goal_distance=jnp.float32(0.3))
+    goes_on = episode.outcome(data, jnp.zeros(2), at_goal, 0.5, 7, 100, False, goal_ends=False)
+    assert bool(goes_on.reached) and not bool(goes_on.done)
+    # the time limit still ends it, as truncated, on the very step a goal is reached too
+    last = episode.outcome(data, jnp.zeros(2), at_goal, 0.5, 100, 100, False, goal_ends=False)
+    assert (bool(last.terminal), bool(last.truncated), bool(last.reached)) == (False, True, True)
+
+
 @pytest.fixture(scope="module")
 def walk_env(mj_model, mjx_model):
     from mjxwalk.env.low_level import LowLevelEnv
@@ -279,11 +289,103 @@ def test_stand_offset_commands(walk_env, mjx_model):
         ("train.mode=paper", "n_step > 1 needs train.mode: replay"),
         ("agent.value=best", "agent.value must be one of"),
         ("agent.n_step=0", "agent.n_step must be in [1, 64]"),
+        ("env.on_goal=stay", "env.on_goal must be one of ['end', 'next']"),
+        (["env.on_goal=next", "env.goal_terminal=true"], "it needs goal_terminal: false"),
+        (
+            ["env.on_goal=next", "phase=mixed_level", "agent.value=greedy"],
+            "on_goal 'next' is for the low level only",
+        ),
     ],
 )
 def test_walk_config_errors(override, message):
+    overrides = override if isinstance(override, list) else [override]
     with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
-        config_lib.load(WALK, [override])
+        config_lib.load(WALK, overrides)
+
+
+# --- env.on_goal: next ---------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def next_goal_steps(walk_env):
+    """One step of the walk env and of its ``on_goal: next`` twin from the same state, whose goal
+    is 0.1 m ahead of the pelvis, so the step reaches it; then a second step of the twin."""
+    from mjxwalk.env.low_level import LowLevelEnv
+
+    cfg = config_lib.resolve(config_lib.load(WALK, [*TINY_WALK, "env.on_goal=next"]), "cpu")
+    twin = LowLevelEnv(cfg, walk_env.mj_model, walk_env.mjx_model)
+    state = jax.jit(walk_env.reset)(jax.random.PRNGKey(3))
+    pelvis = np.asarray(state.data.xpos[walk_env.atlas.pelvis_body, :2])
+    goal = jnp.asarray(pelvis + [0.1, 0.0], jnp.float32)
+    state = state.replace(goal=goal, start_distance=jnp.float32(0.1))
+    keep = jnp.uint32(0)  # every joint keeps its stand target
+    ended = jax.jit(walk_env.step)(state, keep)
+    step = jax.jit(twin.step)
+    went_on = step(state, keep)
+    return twin, state, ended, went_on, step(went_on, keep)
+
+
+def test_on_goal_next_draws_a_new_goal_and_goes_on(next_goal_steps):
+    from mjxwalk.env import observe
+
+    twin, state, ended, went_on, _ = next_goal_steps
+    # the walk config ends the episode at the goal (and bootstraps); the twin goes on
+    assert bool(ended.truncated) and bool(ended.info.reached_goal) and int(ended.steps) == 0
+    assert not bool(went_on.done) and bool(went_on.info.reached_goal)
+    assert int(went_on.steps) == 1 and int(went_on.info.steps) == 1
+    # the step is paid for the goal it began with: the reward and its terms are the walk env's
+    assert float(went_on.reward) == float(ended.reward)
+    for name, value in ended.metrics.items():
+        assert float(went_on.metrics[name]) == float(value), name
+    # the next goal: on the goal square around the pelvis, at least goal_min_distance off
+    env = twin.config.env
+    pelvis = went_on.data.xpos[twin.atlas.pelvis_body]
+    offset = np.asarray(went_on.goal - pelvis[:2])
+    assert np.abs(offset).max() <= env.goal_square / 2
+    assert np.linalg.norm(offset) >= env.goal_min_distance
+    # the physics is the walk env's: its finished step's final observation, but for the goal's
+    # distance and angle (two neighbouring entries), which are the new goal's; so is Eq. 11's d0
+    obs, ended_obs = np.asarray(went_on.obs), np.asarray(ended.final_obs)
+    differs = np.flatnonzero(obs != ended_obs)
+    assert len(differs) == 2 and differs[1] == differs[0] + 1
+    xmat = went_on.data.xmat[twin.atlas.pelvis_body]
+    distance, angle = observe.goal_geometry(pelvis, xmat, went_on.goal)
+    np.testing.assert_array_equal(obs[differs], np.asarray([distance, angle], np.float32))
+    assert float(went_on.start_distance) == float(distance) == float(went_on.info.distance)
+    old_distance, _ = observe.goal_geometry(pelvis, xmat, state.goal)
+    assert ended_obs[differs[0]] == np.float32(old_distance) < env.goal_radius
+    np.testing.assert_array_equal(obs, np.asarray(went_on.final_obs))
+
+
+def test_on_goal_next_keeps_a_goal_not_yet_reached(next_goal_steps):
+    _, _, _, went_on, second = next_goal_steps
+    assert not bool(second.done) and not bool(second.info.reached_goal)
+    np.testing.assert_array_equal(np.asarray(second.goal), np.asarray(went_on.goal))
+    assert float(second.start_distance) == float(went_on.start_distance)
+    assert int(second.steps) == 2
+
+
+def test_chunk_counts_every_goal_reached(next_goal_steps):
+    from mjxwalk import chunk_metrics
+
+    _, _, ended, went_on, second = next_goal_steps
+    envs = jax.tree.map(lambda *x: jnp.stack(x), ended, went_on, second)
+    false = jnp.zeros(3, bool)
+    acted = types.SimpleNamespace(
+        attempted=false, explored=false, shaped=false, demo_match=false, demo_joint_match=0.0
+    )
+    learn = {"updates": 0, "skipped": 0, "loss": 0.0, "q": 0.0, "td_abs": 0.0}
+    it = chunk_metrics.Iteration(learn, envs, acted, jnp.ones(3, bool))
+    sums = chunk_metrics.add(chunk_metrics.empty_sums(()), it)
+    # the walk env's goal ended its episode; the twin's did not, and only goals_reached sees it
+    assert (int(sums.episodes), int(sums.goals), int(sums.goals_reached)) == (1, 1, 2)
+
+
+def test_the_evaluation_ends_a_trial_at_its_goal(next_goal_steps):
+    twin = next_goal_steps[0]
+    assert twin.config.env.on_goal == "next"
+    assert evaluation.trial_config(twin.config).env.on_goal == "end"
+    assert evaluation.with_goal_distance(twin.config, 5.0).env.on_goal == "end"
 
 
 # --- two chunks of training ------------------------------------------------------------------
@@ -358,6 +460,9 @@ def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config()
     # the rows beyond are the walk config's row plus their own keys, after the ladder
     every = ablation.all_rows()
     assert every[: len(rows)] == rows and len(every) == len(rows) + len(ablation.BEYOND)
-    (name, facing), *_ = every[len(rows) :]
+    (_, facing), (_, chained), (_, both) = every[len(rows) :]
     assert facing == [*rows[-1][1], "reward.progress_facing=true"]
     assert config_lib.load(ablation.PAPER, facing).reward.progress_facing is True
+    assert chained == [*rows[-1][1], "env.on_goal=next"]
+    cfg = config_lib.load(ablation.PAPER, both)
+    assert cfg.env.on_goal == "next" and cfg.reward.progress_facing is True

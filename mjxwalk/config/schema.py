@@ -41,6 +41,7 @@ class SimConfig:
 #: stand + step for each joint, so the target needs no memory of earlier actions).
 COMMAND_BASES = ("measured", "target", "stand")
 KEEP_TARGETS = ("hold", "measured")
+ON_GOAL = ("end", "next")
 
 
 def _check_range(where: str, name: str, value: float, lo: float, hi: float, unit: str = "") -> None:
@@ -105,6 +106,13 @@ class EnvConfig:
     # as at a time limit: with a discount near 1 and positive per-step rewards, a terminal goal
     # is worth less than hovering next to it, so a learner would learn to avoid it.
     goal_terminal: bool = True
+    # What reaching the goal does: "end" the episode (the paper's End Control; ``goal_terminal``
+    # says how the learner sees it) or, beyond the paper, draw the "next" goal around the pelvis
+    # and go on, so episodes last until a fall or the time limit. With "end" and goals a few
+    # metres off, a policy that gets there in 5 s is never trained on walking longer, nor on
+    # turning to a goal that appears beside or behind it mid-walk. Low level only; needs
+    # ``goal_terminal`` false. The evaluation always ends a trial at its goal.
+    on_goal: str = "end"
 
     def validate(self, where: str) -> None:
         if self.num_envs != "auto" and (isinstance(self.num_envs, str) or self.num_envs < 1):
@@ -142,6 +150,14 @@ class EnvConfig:
             raise ConfigError(
                 f"{where}.goal_distance ({self.goal_distance} m) must exceed goal_radius"
                 f" ({self.goal_radius} m), or be 0 for goals on the square"
+            )
+        if self.on_goal not in ON_GOAL:
+            raise ConfigError(
+                f"{where}.on_goal must be one of {list(ON_GOAL)}, got {self.on_goal!r}"
+            )
+        if self.on_goal == "next" and self.goal_terminal:
+            raise ConfigError(
+                f"{where}.on_goal 'next' goes on past the goal, so it needs goal_terminal: false"
             )
 
 
@@ -474,6 +490,11 @@ class Config:
             )
         if self.agent.n_step > 1 and self.train.mode != "replay":
             raise ConfigError(f"{where}.agent.n_step > 1 needs train.mode: replay")
+        if self.env.on_goal != "end" and self.phase != "low_level":
+            raise ConfigError(
+                f"{where}.env.on_goal {self.env.on_goal!r} is for the low level only"
+                f" (phase is {self.phase})"
+            )
         if self.shaping.enabled and self.phase != "low_level":
             raise ConfigError(
                 f"{where}.shaping.enabled is for the low level only (phase is {self.phase})"

@@ -32,12 +32,20 @@ class Outcome(NamedTuple):
 
 
 def outcome(
-    data, obs, features, goal_radius: float, steps, max_steps: int, goal_terminal: bool = True
+    data,
+    obs,
+    features,
+    goal_radius: float,
+    steps,
+    max_steps: int,
+    goal_terminal: bool = True,
+    goal_ends: bool = True,
 ) -> Outcome:
     """The end flags of a step that reached ``data`` / ``obs`` (with ``observe.Features``
     ``features``) after ``steps`` actions of at most ``max_steps``. With ``goal_terminal``
     false, reaching the goal ends the episode as ``truncated`` (the learner bootstraps) rather
-    than ``terminal``; ``reached`` says so either way."""
+    than ``terminal``; with ``goal_ends`` false (``env.on_goal: next``) it ends nothing, and the
+    env draws the next goal. ``reached`` says so in every case."""
     fallen, goal_distance = features.fallen, features.goal_distance
     finite = (
         jnp.all(jnp.isfinite(data.qpos))
@@ -46,8 +54,9 @@ def outcome(
     )
     fell = fallen & finite
     reached = (goal_distance <= goal_radius) & finite & ~fell
-    terminal = fell | reached if goal_terminal else fell
-    truncated = ((steps >= max_steps) | reached) & ~terminal & finite
+    ends_here = reached if goal_ends else jnp.bool_(False)
+    terminal = fell | ends_here if goal_terminal else fell
+    truncated = ((steps >= max_steps) | ends_here) & ~terminal & finite
     invalid = ~finite
     return Outcome(
         finite, fell, reached, terminal, truncated, invalid, terminal | truncated | invalid

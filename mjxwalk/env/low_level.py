@@ -14,7 +14,9 @@ Episode ends:
 - ``terminal``: the robot fell (pelvis below ``fall_pelvis_z`` or torso tilted past
   ``fall_tilt_deg``, checked at the end of each step) or reached the goal (pelvis within
   ``goal_radius`` of it on the ground). The learner does not bootstrap.
-- ``truncated``: the time limit. The learner bootstraps from ``final_obs``.
+- ``truncated``: the time limit, or the goal with ``env.goal_terminal`` false. The learner
+  bootstraps from ``final_obs``. With ``env.on_goal: next`` the goal ends nothing: the step that
+  reaches it is paid for it, and the next goal is drawn around the pelvis.
 - ``invalid``: non-finite physics (qpos, qvel or the observation). The env alone is reset; the
   transition is neither terminal nor bootstrapped and must stay out of replay. Its ``final_obs``
   is zeroed, so no NaN reaches the learner.
@@ -37,6 +39,9 @@ from mjxwalk import sim
 from mjxwalk.config import Config
 from mjxwalk.env import actions, base, episode, observe, reward
 from mjxwalk.env.scene import Scene
+
+#: ``fold_in``'s data for the key of a goal drawn mid-episode (``env.on_goal: next``).
+NEXT_GOAL_STREAM = 1
 
 
 @struct.dataclass
@@ -146,6 +151,21 @@ class LowLevelEnv:
         # the state before its last integration; one forward pass (about 1% of the 100 steps)
         # makes everything the observation reads belong to the final qpos and qvel.
         return sim.physics_forward(self.mjx_model, data), trace
+
+    def _next_goal(self, state: EnvState, data: mjx.Data, features, reached):
+        """``env.on_goal: next``: where ``reached``, a fresh goal around the pelvis (drawn as an
+        episode's first, ``Scene.sample_goal``) with its distance as Eq. 11's d0, and
+        ``features`` with the goal's distance and angle measured to it; elsewhere all as they
+        were. The goal's key is folded from the state's, apart from the split ``finish`` makes.
+
+        Returns ``(goal, start_distance, features)``."""
+        pelvis = self.atlas.pelvis_body
+        key = jax.random.fold_in(state.key, NEXT_GOAL_STREAM)
+        fresh = self.scene.sample_goal(key, data.xpos[pelvis, :2])
+        goal = jnp.where(reached, fresh, state.goal)
+        distance, angle = observe.goal_geometry(data.xpos[pelvis], data.xmat[pelvis], goal)
+        start_distance = jnp.where(reached, distance, state.start_distance)
+        return goal, start_distance, features.replace(goal_distance=distance, goal_angle=angle)
 
     def _rewards(self, features, directions, previous, time_s, start_distance, prev_distance):
         t = self.tables
@@ -281,7 +301,14 @@ class LowLevelEnv:
         history = jnp.concatenate([directions[None], state.history[:-1]], axis=0)
         obs = observe.low_level_observation(features, history)
         end = episode.outcome(
-            data, obs, features, env.goal_radius, steps, self.max_steps, env.goal_terminal
+            data,
+            obs,
+            features,
+            env.goal_radius,
+            steps,
+            self.max_steps,
+            env.goal_terminal,
+            goal_ends=env.on_goal == "end",
         )
         finite, fell = end.finite, end.fell
         # the distance before the step, from the state it began in (after an auto-reset that is
@@ -298,6 +325,10 @@ class LowLevelEnv:
             state.start_distance,
             prev_distance,
         )
+        goal, start_distance = state.goal, state.start_distance
+        if env.on_goal == "next":  # the step is paid for the goal it began with, then the next
+            goal, start_distance, features = self._next_goal(state, data, features, end.reached)
+            obs = observe.low_level_observation(features, history)
         unscaled = reward.total(terms, fell, cfg)
         rew = jnp.where(finite, reward.scaled(unscaled, plan.reward_scale, plan.reward_span), 0.0)
         shifted = state.weight_shifted | (episode.weight_shifted(features) & finite)
@@ -317,6 +348,8 @@ class LowLevelEnv:
                 "dangerous_attempts": jnp.asarray(attempted_dangerous, jnp.int32),
             },
             data=data,
+            goal=goal,
+            start_distance=start_distance,
             time=time_s,
             history=history,
             prev_directions=directions,

@@ -27,7 +27,14 @@ from mjxwalk.evaluation.rollout import (
     make_rollout,
     run_trials,
 )
-from mjxwalk.evaluation.run import Policy, evaluate, load_config, load_policy, with_goal_distance
+from mjxwalk.evaluation.run import (
+    Policy,
+    evaluate,
+    load_config,
+    load_policy,
+    trial_config,
+    with_goal_distance,
+)
 
 __all__ = [
     "COLUMNS",
@@ -46,6 +53,7 @@ __all__ = [
     "render_trial",
     "run_trials",
     "summarise",
+    "trial_config",
     "trial_rows",
     "with_goal_distance",
     "write_json",

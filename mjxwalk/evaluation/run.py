@@ -39,7 +39,13 @@ def load_config(run_dir: str | Path, backend: str):
     if not run.config_path.is_file():
         raise UserError(f"{root} is not a run folder: it has no config.yaml")
     cfg = config_lib.from_dict(rundir.saved_config(run))
-    return config_lib.resolve(cfg, backend)
+    return trial_config(config_lib.resolve(cfg, backend))
+
+
+def trial_config(cfg):
+    """``cfg`` as the trials run it: a trial ends at its goal (``env.on_goal: end``) even where
+    training went on past goals, so that every row is one goal's outcome."""
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, on_goal="end"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,7 +125,8 @@ def with_goal_distance(cfg, distance: float):
             f"--goal-distance {distance:g} m must exceed the run's goal radius"
             f" ({cfg.env.goal_radius:g} m)"
         )
-    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, goal_distance=distance))
+    env = dataclasses.replace(cfg.env, goal_distance=distance)
+    return trial_config(dataclasses.replace(cfg, env=env))
 
 
 def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None) -> int:
