@@ -12,10 +12,13 @@ it reports:
   negative ``v_forward`` is moving backwards, whatever the direction of the goal;
 - ``yaw_change_deg``: how far the pelvis turned;
 - ``fall_direction``: for a fall, where the torso leaned at the end (forward, backward, left or
-  right of the heading).
+  right of the heading);
+- ``speed_by_second``: the CoM's mean speed on the floor in each whole second of the trial.
 
 The summary groups the trials by bearing: ahead (within 60 degrees), side (60 to 120) and behind
-(over 120), with goals, falls and the mean body-frame velocity of each.
+(over 120), with goals, falls and the mean body-frame velocity of each. ``by_second`` is the
+trials' life table: for each second k, how many were still in their first episode at k s, how
+many fell or reached the goal before k + 1 s, and the mean speed of those that lived through it.
 
     python benchmarks/low_level_gait.py --run-dir runs/walk --trials 32 --json gait.json
 
@@ -107,6 +110,9 @@ def trial_summary(trace: dict, i: int, period: float) -> dict:
     v_forward = np.sum(velocity[a:b] * forward[a:b], axis=-1)
     v_left = np.sum(velocity[a:b] * left[a:b], axis=-1)
     net = com[-1] - com[0]
+    per_second = int(round(1.0 / period))
+    speed = np.linalg.norm(velocity, axis=-1)
+    whole = len(speed) // per_second
     return {
         "trial": i,
         "end": "fell" if fell else "goal" if goal else "open",
@@ -121,6 +127,9 @@ def trial_summary(trace: dict, i: int, period: float) -> dict:
         "fall_direction": (
             fall_direction(trace["torso_xmat"][last, i], forward[-1], left[-1]) if fell else None
         ),
+        "speed_by_second": [
+            float(x) for x in speed[: whole * per_second].reshape(whole, -1).mean(1)
+        ],
     }
 
 
@@ -144,7 +153,33 @@ def summarise(rows: list[dict]) -> dict:
         abs(wrap_degrees(np.radians(r["travel_bearing_deg"] - r["bearing_deg"]))) for r in rows
     ]
     out["travel_vs_goal_bearing_deg_median"] = float(np.median(errors)) if errors else None
+    out["by_second"] = life_table(rows)
     return out
+
+
+def life_table(rows: list[dict]) -> list[dict]:
+    """Per whole second k of the trials: ``alive`` (still in their first episode at k s),
+    ``fell`` and ``goals`` (ended so before k + 1 s), and ``speed`` (the mean of
+    ``speed_by_second[k]`` over the trials that lived through second k)."""
+    ends = [r["time_s"] if r["time_s"] is not None else np.inf for r in rows]
+    horizon = max((len(r["speed_by_second"]) for r in rows), default=0)
+    finite = [t for t in ends if np.isfinite(t)]
+    seconds = max(horizon, int(np.ceil(max(finite))) if finite else 0)
+    table = []
+    for k in range(seconds):
+        alive = [r for r, t in zip(rows, ends, strict=True) if t > k]
+        ending = [r for r in alive if r["time_s"] is not None and r["time_s"] <= k + 1]
+        speeds = [r["speed_by_second"][k] for r in alive if len(r["speed_by_second"]) > k]
+        table.append(
+            {
+                "second": k,
+                "alive": len(alive),
+                "fell": sum(r["end"] == "fell" for r in ending),
+                "goals": sum(r["end"] == "goal" for r in ending),
+                "speed": float(np.mean(speeds)) if speeds else None,
+            }
+        )
+    return table
 
 
 def record(policy, trials: int, max_steps: int, seed: int, log=print) -> tuple[dict, float]:

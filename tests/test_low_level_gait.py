@@ -96,3 +96,12 @@ def test_a_trial_backing_towards_a_goal_behind_it(gait):
     }
     assert summary["side"]["trials"] == 1 and summary["ahead"]["trials"] == 0
     assert summary["fall_directions"] == {"backward": 1}
+    # whole seconds: trial 0's 149 velocities make 2 (0.8 m/s), trial 1's 150 make 3 (still)
+    assert row["speed_by_second"] == [pytest.approx(0.8)] * 2
+    assert still["speed_by_second"] == [0.0] * 3
+    assert summary["by_second"] == [
+        {"second": 0, "alive": 2, "fell": 0, "goals": 0, "speed": pytest.approx(0.4)},
+        {"second": 1, "alive": 2, "fell": 0, "goals": 0, "speed": pytest.approx(0.4)},
+        # trial 0 falls at 3.0 s, in second 2, which it did not live through: only trial 1's
+        {"second": 2, "alive": 2, "fell": 1, "goals": 0, "speed": 0.0},
+    ]
