@@ -8,6 +8,7 @@
 #                                             # from the tar WALK_TGZ names, if any), then 100
 #                                             # trials at 5 m; the run comes back as a tar
 #   bash benchmarks/device_session.sh ablation  # benchmarks/low_level_ablation.py, ROW_S s a row
+#                                             # (ROWS picks them: 0-8 the ladder, 9-11 beyond)
 #   bash benchmarks/device_session.sh stress  # benchmarks/stepgen_stress.py: N sequences of L
 #                                             # random legal high-level actions per VARIANTS
 #   bash benchmarks/device_session.sh high    # the high level for TRAIN_S s, then 100 goals
