@@ -169,6 +169,15 @@ def plot_training(metrics: Sequence[dict], path: Path) -> Path:
     return path
 
 
+def goal_panel(metrics: Sequence[dict]) -> tuple[str, str, str]:
+    """``(key, title, ylabel)`` of the goals panel: goals reached per episode where the run
+    logged it, else (runs from before it) the goal rate. The two are equal when a goal ends its
+    episode; only the first counts the goals of ``env.on_goal: next``, whose episodes go on."""
+    if any(m.get("goals_per_episode") is not None for m in metrics):
+        return ("goals_per_episode", "Goals reached per episode (chunk mean)", "goals")
+    return ("goal_rate", "Goal rate of the chunk's episodes", "share reaching the goal")
+
+
 def plot_figure14_chunks(metrics: Sequence[dict], path: Path) -> Path:
     """Figure 14 from the per-chunk means of ``metrics.jsonl``: actions performed before
     falling, the mean episode return, and the goal rate, against updates. For runs too large to
@@ -176,7 +185,7 @@ def plot_figure14_chunks(metrics: Sequence[dict], path: Path) -> Path:
     panels = (
         ("actions_before_fall_mean", "Actions performed before falling (chunk mean)", "actions"),
         ("episode_return_mean", "Episode return (chunk mean, scaled)", "return"),
-        ("goal_rate", "Goal rate of the chunk's episodes", "share reaching the goal"),
+        goal_panel(metrics),
     )
     fig, axes = _new_figure(len(panels))
     _curves(axes, metrics, panels)
@@ -235,6 +244,7 @@ def write_plots(run_dir: str | Path, out_dir: str | Path) -> list[Path]:
 
 
 __all__ = [
+    "goal_panel",
     "plot_figure14_chunks",
     "reward_panel",
     "reward_terms",

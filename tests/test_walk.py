@@ -437,6 +437,10 @@ def test_figure14_from_chunk_means(tmp_path):
     x, y = plots.series(metrics, "actions_before_fall_mean")
     np.testing.assert_array_equal(x, [10, 20, 30])
     np.testing.assert_array_equal(y, [1.0, 2.0, 3.0])
+    # runs logged before goals_per_episode show the goal rate; later ones the goals per episode
+    assert plots.goal_panel(metrics)[0] == "goal_rate"
+    chained = [{**m, "goal_rate": 0.0, "goals_per_episode": 1.5} for m in metrics]
+    assert plots.goal_panel(chained)[0] == "goals_per_episode"
 
 
 def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config():
