@@ -171,6 +171,8 @@ def train(row: dict, seconds: float, log=print) -> dict:
     )
     episodes = sum(s["episodes_chunk"] for s in late)
     goals = sum(s["episodes_chunk"] * (s["goal_rate"] or 0.0) for s in late)
+    # every goal reached, also those an episode went on past (env.on_goal: next)
+    goals_reached = sum(s["goals_reached_chunk"] for s in late)
     period = 1.0 / row["cfg"].env.control_hz
     before_fall = fall_actions / falls if falls else None
     row["state"] = state
@@ -181,6 +183,7 @@ def train(row: dict, seconds: float, log=print) -> dict:
         "env_steps": trainer_lib.u64_value(state.env_steps),
         "late_episodes": int(round(episodes)),
         "late_goal_rate": goals / episodes if episodes else None,
+        "late_goals_per_episode": goals_reached / episodes if episodes else None,
         "late_actions_before_fall": before_fall,
         "late_seconds_before_fall": before_fall * period if before_fall is not None else None,
     }
