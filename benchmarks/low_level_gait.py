@@ -46,7 +46,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from updates_per_second import git_commit  # noqa: E402  (benchmarks/ is the script's folder)
 
-from mjxwalk import render  # noqa: E402
+from mjxwalk import render, sim  # noqa: E402
+from mjxwalk.env import observe  # noqa: E402
 from mjxwalk.errors import UserError  # noqa: E402
 from mjxwalk.evaluation import rollout as rollout_lib  # noqa: E402
 from mjxwalk.evaluation import run as run_lib  # noqa: E402
@@ -182,7 +183,56 @@ def life_table(rows: list[dict]) -> list[dict]:
     return table
 
 
-def record(policy, trials: int, max_steps: int, seed: int, log=print) -> tuple[dict, float]:
+def yaw_quaternion(yaw_rad: float) -> np.ndarray:
+    """(w, x, y, z) of a turn by ``yaw_rad`` about the world's z axis."""
+    return np.array([np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)])
+
+
+def quaternion_product(a, b):
+    """``a * b`` of (w, x, y, z) quaternions (..., 4)."""
+    aw, ax, ay, az = (a[..., i] for i in range(4))
+    bw, bx, by, bz = (b[..., i] for i in range(4))
+    return jnp.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def moved_start(env, carry: dict, offset=(0.0, 0.0), yaw_deg: float = 0.0) -> dict:
+    """The rollout's start turned by ``yaw_deg`` about the world's vertical through the origin,
+    then moved by ``offset`` (x, y m), goals with it: the same trials as far as the physics
+    goes (the floor is level and endless), but seen from elsewhere. A policy whose state were
+    all relative to the robot would not tell them apart; the low-level state holds the CoM,
+    the centre of pressure, the support polygon and the feet in world coordinates.
+
+    The robot starts at rest (``Scene.start``), so its velocities need no turning. The state is
+    forward-computed again and its observation measured again."""
+    state = carry["state"]
+    c, s_ = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
+    turn = jnp.asarray([[c, -s_], [s_, c]], jnp.float32)
+    shift = jnp.asarray(offset, jnp.float32)
+    qpos = state.data.qpos
+    xy = qpos[:, :2] @ turn.T + shift
+    quat = quaternion_product(
+        jnp.asarray(yaw_quaternion(np.radians(yaw_deg)), jnp.float32), qpos[:, 3:7]
+    )
+    qpos = qpos.at[:, :2].set(xy).at[:, 3:7].set(quat)
+    data = jax.vmap(lambda d: sim.physics_forward(env.mjx_model, d))(state.data.replace(qpos=qpos))
+    goal = state.goal @ turn.T + shift
+    features = jax.vmap(env.measure)(data, goal)
+    obs = jax.vmap(observe.low_level_observation)(features, state.history)
+    state = state.replace(data=data, goal=goal, obs=obs, final_obs=obs)
+    return {**carry, "state": state, "goal": goal, "qpos0": qpos[carry["video_trial"]]}
+
+
+def record(
+    policy, trials: int, max_steps: int, seed: int, log=print, offset=(0.0, 0.0), yaw_deg=0.0
+) -> tuple[dict, float]:
     """Runs the evaluation's own rollout (``evaluation.make_rollout``, the program
     ``mjxwalk.evaluate`` compiles, so a persistent compilation cache serves both) one env step a
     call until every first episode has ended or ``max_steps``, keeping the CoM and the pelvis's
@@ -192,6 +242,8 @@ def record(policy, trials: int, max_steps: int, seed: int, log=print) -> tuple[d
     every = render.frame_interval(env.substeps, env.dt)  # the evaluation's own rollout
     rollout = rollout_lib.make_rollout(trainer, trials, max_steps, every)
     carry = jax.jit(rollout.start)(jax.random.PRNGKey(seed), jnp.int32(0))
+    if tuple(offset) != (0.0, 0.0) or yaw_deg:
+        carry = jax.jit(lambda c: moved_start(env, c, offset, yaw_deg))(carry)
     advance = jax.jit(rollout.advance)
 
     @jax.jit
@@ -232,8 +284,22 @@ def main(argv=None) -> int:
         "--goal-distance", type=float, default=5.0, help="m, as mjxwalk.evaluate's; 0: the run's"
     )
     parser.add_argument("--max-seconds", type=float, default=10.0, help="cap on each trial")
+    parser.add_argument(
+        "--start-offset",
+        default="0,0",
+        help="X,Y m: start every trial (and its goal) this far from where the evaluation does",
+    )
+    parser.add_argument(
+        "--start-yaw", type=float, default=0.0, help="deg: turn every start (and goal) about z"
+    )
     parser.add_argument("--json", help="write the rows and the summary here")
     args = parser.parse_args(argv)
+    try:
+        offset = tuple(float(v) for v in args.start_offset.split(","))
+    except ValueError:
+        offset = ()
+    if len(offset) != 2:
+        parser.error(f"--start-offset must be X,Y in metres, got {args.start_offset!r}")
     if args.trials < 1 or args.max_seconds <= 0 or args.goal_distance < 0:
         parser.error("--trials must be at least 1, --max-seconds positive, --goal-distance >= 0")
     try:
@@ -255,7 +321,9 @@ def main(argv=None) -> int:
         f" {args.seed}, goals {goals}, up to {max_steps} actions",
         flush=True,
     )
-    trace, seconds = record(policy, args.trials, max_steps, args.seed)
+    trace, seconds = record(
+        policy, args.trials, max_steps, args.seed, offset=offset, yaw_deg=args.start_yaw
+    )
     rows = [trial_summary(trace, i, env.period) for i in range(args.trials)]
     summary = summarise(rows)
     for r in rows:
@@ -273,6 +341,8 @@ def main(argv=None) -> int:
             "seed": args.seed,
             "goal_distance": args.goal_distance or None,
             "max_seconds": max_steps * env.period,
+            "start_offset": list(offset),
+            "start_yaw_deg": args.start_yaw,
             "seconds": seconds,
             "trials": rows,
             "summary": summary,
