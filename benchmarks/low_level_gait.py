@@ -227,7 +227,8 @@ def moved_start(env, carry: dict, offset=(0.0, 0.0), yaw_deg: float = 0.0) -> di
     features = jax.vmap(env.measure)(data, goal)
     obs = jax.vmap(observe.low_level_observation)(features, state.history)
     state = state.replace(data=data, goal=goal, obs=obs, final_obs=obs)
-    return {**carry, "state": state, "goal": goal, "qpos0": qpos[carry["video_trial"]]}
+    # (the forward pass normalises the turned quaternions, so qpos0 is read back from it)
+    return {**carry, "state": state, "goal": goal, "qpos0": data.qpos[carry["video_trial"]]}
 
 
 def record(

@@ -105,3 +105,38 @@ def test_a_trial_backing_towards_a_goal_behind_it(gait):
         # trial 0 falls at 3.0 s, in second 2, which it did not live through: only trial 1's
         {"second": 2, "alive": 2, "fell": 1, "goals": 0, "speed": 0.0},
     ]
+
+
+def test_a_moved_start_is_the_same_robot_elsewhere(gait, low_env):
+    """``moved_start`` turns the starts a quarter about z and moves them by (3, -2) m: the joints,
+    the goal's distance and bearing stay; the CoM and the feet, which the state holds in world
+    coordinates, move and turn with the robot."""
+    import jax
+
+    from mjxwalk.env import observe
+
+    env = low_env.env
+    state = low_env.reset(jax.random.split(jax.random.PRNGKey(0), low_env.batch))
+    carry = {"state": state, "goal": state.goal, "video_trial": 0, "qpos0": state.data.qpos[0]}
+    moved = jax.jit(lambda c: gait.moved_start(env, c, (3.0, -2.0), 90.0))(carry)
+    before = jax.vmap(env.measure)(state.data, state.goal)
+    after = jax.vmap(env.measure)(moved["state"].data, moved["goal"])
+    np.testing.assert_allclose(after.joint_pos, before.joint_pos, atol=1e-6)
+    np.testing.assert_allclose(after.goal_distance, before.goal_distance, rtol=1e-5)
+    np.testing.assert_allclose(after.goal_angle, before.goal_angle, atol=1e-5)
+    turned = np.stack([-before.com[:, 1], before.com[:, 0]], axis=-1) + [3.0, -2.0]
+    np.testing.assert_allclose(after.com[:, :2], turned, atol=1e-4)
+    np.testing.assert_allclose(after.com[:, 2], before.com[:, 2], atol=1e-5)
+    feet = np.stack([-before.foot_pos[..., 1], before.foot_pos[..., 0]], axis=-1) + [3.0, -2.0]
+    np.testing.assert_allclose(after.foot_pos[..., :2], feet, atol=1e-4)
+    yaw_before = gait.heading_frame(np.asarray(state.data.xmat[:, env.atlas.pelvis_body]))[0]
+    yaw_after = gait.heading_frame(np.asarray(moved["state"].data.xmat[:, env.atlas.pelvis_body]))[
+        0
+    ]
+    np.testing.assert_allclose(gait.wrap_degrees(yaw_after - yaw_before), 90.0, atol=1e-3)
+    # the observation the policy acts on is the moved robot's, and the rollout's goal moved too
+    obs = jax.vmap(observe.low_level_observation)(after, moved["state"].history)
+    np.testing.assert_array_equal(np.asarray(moved["state"].obs), np.asarray(obs))
+    np.testing.assert_array_equal(
+        np.asarray(moved["qpos0"]), np.asarray(moved["state"].data.qpos[0])
+    )
