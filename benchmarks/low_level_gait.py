@@ -129,7 +129,7 @@ def trial_summary(trace: dict, i: int, period: float) -> dict:
             fall_direction(trace["torso_xmat"][last, i], forward[-1], left[-1]) if fell else None
         ),
         "speed_by_second": [
-            float(x) for x in speed[: whole * per_second].reshape(whole, -1).mean(1)
+            float(x) for x in speed[: whole * per_second].reshape(whole, per_second).mean(1)
         ],
     }
 

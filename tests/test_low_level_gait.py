@@ -98,6 +98,9 @@ def test_a_trial_backing_towards_a_goal_behind_it(gait):
     assert summary["fall_directions"] == {"backward": 1}
     # whole seconds: trial 0's 149 velocities make 2 (0.8 m/s), trial 1's 150 make 3 (still)
     assert row["speed_by_second"] == [pytest.approx(0.8)] * 2
+    # a trial that ended at its first step has no whole second
+    first = {**trace, "steps": np.array([1, 1]), "ended": np.array([True, True])}
+    assert gait.trial_summary(first, 0, period)["speed_by_second"] == []
     assert still["speed_by_second"] == [0.0] * 3
     assert summary["by_second"] == [
         {"second": 0, "alive": 2, "fell": 0, "goals": 0, "speed": pytest.approx(0.4)},
