@@ -47,7 +47,6 @@ import numpy as np  # noqa: E402
 from updates_per_second import git_commit  # noqa: E402  (benchmarks/ is the script's folder)
 
 from mjxwalk import render, sim  # noqa: E402
-from mjxwalk.env import observe  # noqa: E402
 from mjxwalk.errors import UserError  # noqa: E402
 from mjxwalk.evaluation import rollout as rollout_lib  # noqa: E402
 from mjxwalk.evaluation import run as run_lib  # noqa: E402
@@ -225,7 +224,7 @@ def moved_start(env, carry: dict, offset=(0.0, 0.0), yaw_deg: float = 0.0) -> di
     data = jax.vmap(lambda d: sim.physics_forward(env.mjx_model, d))(state.data.replace(qpos=qpos))
     goal = state.goal @ turn.T + shift
     features = jax.vmap(env.measure)(data, goal)
-    obs = jax.vmap(observe.low_level_observation)(features, state.history)
+    obs = jax.vmap(env.observe)(features, state.history)
     state = state.replace(data=data, goal=goal, obs=obs, final_obs=obs)
     # (the forward pass normalises the turned quaternions, so qpos0 is read back from it)
     return {**carry, "state": state, "goal": goal, "qpos0": data.qpos[carry["video_trial"]]}

@@ -143,3 +143,46 @@ def test_a_moved_start_is_the_same_robot_elsewhere(gait, low_env):
     np.testing.assert_array_equal(
         np.asarray(moved["qpos0"]), np.asarray(moved["state"].data.qpos[0])
     )
+
+
+def test_a_body_frame_state_is_the_same_anywhere(gait, low_env):
+    """The state of ``env.observation_frame: body`` reads the same robot moved and turned
+    elsewhere on the floor the same (to float32 rounding); the world frame's does not."""
+    import dataclasses
+
+    import jax
+
+    from mjxwalk.env import observe
+    from mjxwalk.env.low_level import LowLevelEnv
+
+    world = low_env.env
+    cfg = world.config
+    body = LowLevelEnv(
+        dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, observation_frame="body")),
+        world.mj_model,
+        world.mjx_model,
+    )
+    state = low_env.reset(jax.random.split(jax.random.PRNGKey(1), low_env.batch))
+    carry = {"state": state, "goal": state.goal, "video_trial": 0, "qpos0": state.data.qpos[0]}
+
+    @jax.jit
+    def both(c):
+        moved = gait.moved_start(body, c, (4.0, 3.0), -120.0)["state"]
+        f0 = jax.vmap(body.measure)(c["state"].data, c["state"].goal)
+        f1 = jax.vmap(body.measure)(moved.data, moved.goal)
+        return jax.vmap(body.observe)(f0, c["state"].history), moved.obs, f0, f1
+
+    before, after, f0, f1 = both(carry)
+    assert after.shape == (low_env.batch, world.observation_size + 9)
+    # what the pose and velocities fix; accelerations, the centre of pressure and which sole
+    # corners count as touching come out of the contact solver, which the move perturbs
+    slices = observe.low_level_slices(cfg.env.history, "body")
+    kinematic = ("joint_pos", "joint_vel", "com", "foot_pos", "foot_vel", "goal_distance")
+    for name in (*kinematic, "goal_angle", "base_up", "base_vel", "action_history"):
+        part = slices[name]
+        np.testing.assert_allclose(
+            np.asarray(after)[:, part], np.asarray(before)[:, part], atol=2e-5, err_msg=name
+        )
+    w0 = jax.vmap(world.observe)(f0, state.history)
+    w1 = jax.vmap(world.observe)(f1, state.history)
+    assert np.abs(np.asarray(w1) - np.asarray(w0)).max() > 1.0  # the CoM moved by 5 m

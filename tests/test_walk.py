@@ -470,3 +470,56 @@ def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config()
     assert chained == [*rows[-1][1], "env.on_goal=next"]
     cfg = config_lib.load(ablation.PAPER, both)
     assert cfg.env.on_goal == "next" and cfg.reward.progress_facing is True
+
+
+# --- env.observation_frame: body ------------------------------------------------------------
+
+
+def test_body_frame_by_hand(walk_env):
+    """The pelvis at (2, 1) facing +y (a quarter turn left): a point 0.5 m further along +y is
+    0.5 m ahead of it, one at +x 0.3 m to its right; heights and vertical speeds stay."""
+    from mjxwalk.env import observe
+
+    state = jax.jit(walk_env.reset)(jax.random.PRNGKey(0))
+    f = walk_env.measure(state.data, state.goal)
+    quarter = jnp.asarray([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    f = f.replace(
+        pelvis_pos=jnp.asarray([2.0, 1.0, 0.9]),
+        pelvis_xmat=quarter,
+        com=jnp.asarray([2.0, 1.5, 0.8]),
+        cop=jnp.asarray([2.3, 1.0]),
+        foot_pos=jnp.asarray([[1.9, 1.2, 0.1], [2.1, 0.8, 0.12]]),
+        foot_vel=jnp.asarray([[0.0, 1.0, 0.2], [1.0, 0.0, -0.1]]),
+        base_vel=jnp.asarray([0.0, 0.7, 0.05, 0.1, 0.2, 0.3]),
+        support_xy=jnp.zeros_like(f.support_xy).at[0].set(jnp.asarray([2.0, 2.0])),
+        support_mask=jnp.zeros_like(f.support_mask).at[0].set(True),
+    )
+    b = observe.in_body_frame(f)
+    np.testing.assert_allclose(b.com, [0.5, 0.0, 0.8], atol=1e-6)
+    np.testing.assert_allclose(b.cop, [0.0, -0.3], atol=1e-6)
+    np.testing.assert_allclose(b.foot_pos, [[0.2, 0.1, 0.1], [-0.2, -0.1, 0.12]], atol=1e-6)
+    np.testing.assert_allclose(b.foot_vel, [[1.0, 0.0, 0.2], [0.0, -1.0, -0.1]], atol=1e-6)
+    np.testing.assert_allclose(b.base_vel, [0.7, 0.0, 0.05, 0.1, 0.2, 0.3], atol=1e-6)
+    np.testing.assert_allclose(b.support_xy[0], [1.0, 0.0], atol=1e-6)
+    assert not np.asarray(b.support_xy[1:]).any()  # padding stays zero
+    # the vector: the world layout plus the pelvis's up axis and velocity before the history
+    obs = observe.low_level_observation(f, jnp.zeros((4, 15)), "body")
+    slices = observe.low_level_slices(4, "body")
+    assert obs.shape == (observe.low_level_size(4) + 9,)
+    np.testing.assert_allclose(obs[slices["base_up"]], [0.0, 0.0, 1.0], atol=1e-6)
+    np.testing.assert_allclose(obs[slices["com"]], [0.5, 0.0, 0.8], atol=1e-6)
+    world = observe.low_level_observation(f, jnp.zeros((4, 15)))
+    np.testing.assert_array_equal(world[observe.low_level_slices(4)["com"]], f.com)
+    scale = observe.low_level_scale(walk_env.atlas.effort_limit, 4, "body")
+    assert scale.shape == obs.shape and scale[slices["com"]].tolist() == [1.0] * 3
+
+
+def test_body_frame_config():
+    cfg = config_lib.load(WALK, ["env.observation_frame=body"])
+    assert cfg.env.observation_frame == "body"
+    with pytest.raises(ConfigError, match="observation_frame must be one of"):
+        config_lib.load(WALK, ["env.observation_frame=pelvis"])
+    with pytest.raises(ConfigError, match="observation_frame 'body' is for the low level only"):
+        config_lib.load(
+            WALK, ["env.observation_frame=body", "phase=mixed_level", "agent.value=greedy"]
+        )

@@ -42,6 +42,7 @@ class SimConfig:
 COMMAND_BASES = ("measured", "target", "stand")
 KEEP_TARGETS = ("hold", "measured")
 ON_GOAL = ("end", "next")
+OBSERVATION_FRAMES = ("world", "body")  # observe.FRAMES (the config may not import the env)
 
 
 def _check_range(where: str, name: str, value: float, lo: float, hi: float, unit: str = "") -> None:
@@ -113,6 +114,12 @@ class EnvConfig:
     # turning to a goal that appears beside or behind it mid-walk. Low level only; needs
     # ``goal_terminal`` false. The evaluation always ends a trial at its goal.
     on_goal: str = "end"
+    # The frame of the low-level state's positions: "world" (the start on the floor is the
+    # origin) or, beyond the paper, "body": the CoM, centre of pressure, support polygon and feet
+    # seen from the pelvis along its heading, with the pelvis's tilt and velocity added (an IMU's
+    # reading), so that the state does not change with where the robot is on the floor or which
+    # way it faces. Low level only (``observe.in_body_frame``).
+    observation_frame: str = "world"
 
     def validate(self, where: str) -> None:
         if self.num_envs != "auto" and (isinstance(self.num_envs, str) or self.num_envs < 1):
@@ -154,6 +161,11 @@ class EnvConfig:
         if self.on_goal not in ON_GOAL:
             raise ConfigError(
                 f"{where}.on_goal must be one of {list(ON_GOAL)}, got {self.on_goal!r}"
+            )
+        if self.observation_frame not in OBSERVATION_FRAMES:
+            raise ConfigError(
+                f"{where}.observation_frame must be one of {list(OBSERVATION_FRAMES)},"
+                f" got {self.observation_frame!r}"
             )
         if self.on_goal == "next" and self.goal_terminal:
             raise ConfigError(
@@ -490,6 +502,11 @@ class Config:
             )
         if self.agent.n_step > 1 and self.train.mode != "replay":
             raise ConfigError(f"{where}.agent.n_step > 1 needs train.mode: replay")
+        if self.env.observation_frame != "world" and self.phase != "low_level":
+            raise ConfigError(
+                f"{where}.env.observation_frame {self.env.observation_frame!r} is for the low"
+                f" level only (phase is {self.phase})"
+            )
         if self.env.on_goal != "end" and self.phase != "low_level":
             raise ConfigError(
                 f"{where}.env.on_goal {self.env.on_goal!r} is for the low level only"

@@ -188,9 +188,15 @@ class LowLevelEnv:
             period=self.period,
         )
 
+    def observe(self, features: observe.Features, history: jax.Array) -> jax.Array:
+        """The state vector of ``features`` and the action ``history``, its positions in
+        ``env.observation_frame`` (``observe.low_level_observation``)."""
+        return observe.low_level_observation(features, history, self.config.env.observation_frame)
+
     def observation_scale(self) -> np.ndarray:
         """The per-entry scale to O(1) of the state vector (``observe.low_level_scale``)."""
-        return observe.low_level_scale(self.atlas.effort_limit, self.config.env.history)
+        env = self.config.env
+        return observe.low_level_scale(self.atlas.effort_limit, env.history, env.observation_frame)
 
     # --- the safeguard (Sec. 3.3.2.7) ------------------------------------------------------------
 
@@ -226,7 +232,7 @@ class LowLevelEnv:
         h = self.config.env.history
         key, data, goal, features = self.start(key)
         history = jnp.zeros((h, actions.NUM_JOINTS), jnp.float32)
-        obs = observe.low_level_observation(features, history)
+        obs = self.observe(features, history)
         zero_f, zero_i = jnp.float32(0), jnp.int32(0)
         terms = {f"reward/{k}": zero_f for k in reward.term_names(self.config.reward)}
         return base.first(
@@ -299,7 +305,7 @@ class LowLevelEnv:
         time_s = steps.astype(jnp.float32) * self.period
         features = self.measure(data, state.goal)
         history = jnp.concatenate([directions[None], state.history[:-1]], axis=0)
-        obs = observe.low_level_observation(features, history)
+        obs = self.observe(features, history)
         end = episode.outcome(
             data,
             obs,
@@ -328,7 +334,7 @@ class LowLevelEnv:
         goal, start_distance = state.goal, state.start_distance
         if env.on_goal == "next":  # the step is paid for the goal it began with, then the next
             goal, start_distance, features = self._next_goal(state, data, features, end.reached)
-            obs = observe.low_level_observation(features, history)
+            obs = self.observe(features, history)
         unscaled = reward.total(terms, fell, cfg)
         rew = jnp.where(finite, reward.scaled(unscaled, plan.reward_scale, plan.reward_span), 0.0)
         shifted = state.weight_shifted | (episode.weight_shifted(features) & finite)

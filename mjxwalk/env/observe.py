@@ -24,15 +24,24 @@ from mjxwalk.env import actions, geometry
 NUM_CORNERS = 2 * NUM_FOOT_CORNERS
 
 
-def low_level_layout(history: int) -> tuple[tuple[str, int], ...]:
+#: The frames the low-level state's positions can be given in (``env.observation_frame``).
+FRAMES = ("world", "body")
+
+
+def low_level_layout(history: int, frame: str = "world") -> tuple[tuple[str, int], ...]:
     """The low-level state vector, in order: (name, size) of each slice.
 
-    Joint arrays are in the DRC order of ``mjxwalk.atlas.JOINT_NAMES``; positions are in the world
-    frame (m), whose origin is the start position on the floor. ``support_xy`` holds the support
-    polygon's vertices counter-clockwise, valid ones first, padding zero; ``support_mask`` marks the
-    valid ones. ``action_history`` holds the last ``history`` actions, newest first, each as 15
-    values in {-1, 0, 1} in the walking-joint order; before the first actions of an episode it
-    holds zeros (keep).
+    Joint arrays are in the DRC order of ``mjxwalk.atlas.JOINT_NAMES``. With ``frame`` "world"
+    positions are in the world frame (m), whose origin is the start position on the floor. With
+    "body" (beyond the paper, ``in_body_frame``) the CoM, the centre of pressure, the support
+    polygon and the feet are measured from the pelvis on the floor plane, along its heading and
+    to its left, heights and the foot velocities' vertical parts unchanged; and ``base_up`` and
+    ``base_vel`` (the pelvis's tilt and velocity, an IMU's reading) join before the history.
+
+    ``support_xy`` holds the support polygon's vertices counter-clockwise, valid ones first,
+    padding zero; ``support_mask`` marks the valid ones. ``action_history`` holds the last
+    ``history`` actions, newest first, each as 15 values in {-1, 0, 1} in the walking-joint
+    order; before the first actions of an episode it holds zeros (keep).
     """
     return (
         ("joint_pos", 30),  # rad
@@ -52,6 +61,16 @@ def low_level_layout(history: int) -> tuple[tuple[str, int], ...]:
         ("goal_distance", 1),  # m, pelvis to goal on the ground
         ("goal_angle", 1),  # rad in (-pi, pi], from the pelvis heading to the goal, left positive
         ("fallen", 1),
+        *(
+            (
+                ("base_up", 3),  # the world's up axis in the pelvis frame
+                # the pelvis's velocity: linear (m/s) in the heading frame, angular (rad/s) in
+                # its own frame (the free joint's)
+                ("base_vel", 6),
+            )
+            if frame == "body"
+            else ()
+        ),
         ("action_history", actions.NUM_JOINTS * history),
     )
 
@@ -65,13 +84,13 @@ def slices_of(layout: tuple[tuple[str, int], ...]) -> dict[str, slice]:
     return out
 
 
-def low_level_slices(history: int) -> dict[str, slice]:
+def low_level_slices(history: int, frame: str = "world") -> dict[str, slice]:
     """The name of every slice of the low-level state vector, with its position."""
-    return slices_of(low_level_layout(history))
+    return slices_of(low_level_layout(history, frame))
 
 
-def low_level_size(history: int) -> int:
-    return sum(size for _, size in low_level_layout(history))
+def low_level_size(history: int, frame: str = "world") -> int:
+    return sum(size for _, size in low_level_layout(history, frame))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,6 +116,8 @@ def make_sensors(mj_model: mujoco.MjModel, mjx_model: mjx.Model, atlas: Atlas) -
     """
     if mj_model.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:
         raise ValueError("the centre of pressure assumes pyramidal friction cones")
+    if mj_model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE or mj_model.jnt_dofadr[0] != 0:
+        raise ValueError("the base velocity assumes the free joint's dofs come first")
     data = jax.jit(mjx.forward)(mjx_model, mjx.make_data(mjx_model))
     contact = data._impl.contact  # MJX's per-slot contact arrays (no public accessor in 3.17)
     geom1, geom2 = np.asarray(contact.geom1), np.asarray(contact.geom2)
@@ -142,6 +163,8 @@ class Features:
     foot_force: jax.Array  # (2,) N, normal force under each foot
     foot_contact: jax.Array  # (2,) bool
     pelvis_pos: jax.Array  # (3,)
+    pelvis_xmat: jax.Array  # (3, 3) the pelvis's orientation (body to world)
+    base_vel: jax.Array  # (6,) the free joint's velocity: linear (world), angular (pelvis frame)
     torso_up_z: jax.Array  # () cosine of the torso's tilt from upright
     goal_distance: jax.Array  # ()
     goal_angle: jax.Array  # ()
@@ -215,6 +238,8 @@ def measure(
         foot_force=foot_force,
         foot_contact=foot_force > contact_force,
         pelvis_pos=pelvis_pos,
+        pelvis_xmat=data.xmat[s.pelvis_body],
+        base_vel=data.qvel[:6],  # the free joint's dofs come first (``make_sensors`` checks)
         torso_up_z=torso_up_z,
         goal_distance=distance,
         goal_angle=angle,
@@ -222,9 +247,42 @@ def measure(
     )
 
 
-def low_level_observation(features: Features, action_history: jax.Array) -> jax.Array:
-    """Packs the features and the (history, 15) past actions into the low-level state vector."""
-    f = features
+def in_body_frame(f: Features) -> Features:
+    """``f`` with the CoM, the centre of pressure, the support polygon and the feet seen from the
+    pelvis: on the floor plane, from the pelvis's ground point along its heading (x) and to its
+    left (y); heights and vertical velocities as they were, the support polygon's padding still
+    zero. The same robot anywhere on the floor, facing anywhere, then reads the same, as a
+    robot's own sensors would; in world coordinates a policy trained near its start meets new
+    inputs 5 m away (``benchmarks/RESULTS.md``, "The walk depends on where it is")."""
+    forward = f.pelvis_xmat[:2, 0] / jnp.maximum(jnp.linalg.norm(f.pelvis_xmat[:2, 0]), 1e-9)
+    to_heading = jnp.stack([forward, jnp.stack([-forward[1], forward[0]])])  # rows: x, y axes
+    origin = f.pelvis_pos[:2]
+
+    def point(xy):
+        return (xy - origin) @ to_heading.T
+
+    def lift(xyz):  # a point with its height kept
+        return jnp.concatenate([point(xyz[..., :2]), xyz[..., 2:]], axis=-1)
+
+    return f.replace(
+        com=lift(f.com),
+        cop=point(f.cop),
+        support_xy=jnp.where(f.support_mask[:, None], point(f.support_xy), 0.0),
+        foot_pos=lift(f.foot_pos),
+        foot_vel=jnp.concatenate([f.foot_vel[:, :2] @ to_heading.T, f.foot_vel[:, 2:]], axis=-1),
+        base_vel=jnp.concatenate(
+            [f.base_vel[:2] @ to_heading.T, f.base_vel[2:3], f.base_vel[3:]], axis=-1
+        ),
+    )
+
+
+def low_level_observation(
+    features: Features, action_history: jax.Array, frame: str = "world"
+) -> jax.Array:
+    """Packs the features and the (history, 15) past actions into the low-level state vector,
+    its positions in ``frame`` (``low_level_layout``)."""
+    f = in_body_frame(features) if frame == "body" else features
+    base = (f.pelvis_xmat[2], f.base_vel) if frame == "body" else ()
     parts = (
         f.joint_pos,
         f.joint_vel,
@@ -240,6 +298,7 @@ def low_level_observation(features: Features, action_history: jax.Array) -> jax.
         f.goal_distance[None],
         f.goal_angle[None],
         f.fallen[None],
+        *base,
         action_history.reshape(-1),
     )
     return jnp.concatenate([jnp.asarray(p, jnp.float32).reshape(-1) for p in parts])
@@ -249,7 +308,7 @@ def low_level_observation(features: Features, action_history: jax.Array) -> jax.
 OBS_CLIP = 5.0
 
 
-def low_level_scale(effort_limit: np.ndarray, history: int) -> np.ndarray:
+def low_level_scale(effort_limit: np.ndarray, history: int, frame: str = "world") -> np.ndarray:
     """A fixed per-entry scale that brings the low-level state to O(1) for the network.
 
     The state mixes radians, metres within a 20 m square and torques of hundreds of N m. Each
@@ -260,26 +319,31 @@ def low_level_scale(effort_limit: np.ndarray, history: int) -> np.ndarray:
     meaning the same thing from the first update to the last and needs no state to checkpoint.
     The trainer also clips the scaled state to [-OBS_CLIP, OBS_CLIP]: the light wrist and neck
     joints reach thousands of rad/s^2 for a moment after a reset or a fall, and one such input
-    made plain SGD diverge within a few updates.
+    made plain SGD diverge within a few updates. In the body frame positions are within a
+    metre of the pelvis and are left as they are; the pelvis's tilt is a unit vector, its
+    velocity scaled as the feet's.
     """
+    near = 1.0 if frame == "body" else 0.1
     per_slice = {
         "joint_pos": 1.0,
         "joint_vel": 0.1,
         "joint_acc": 0.001,
         "joint_torque": 1.0 / np.asarray(effort_limit, np.float64),
-        "com": 0.1,
-        "cop": 0.1,
-        "support_xy": 0.1,
+        "com": near,
+        "cop": near,
+        "support_xy": near,
         "support_mask": 1.0,
-        "foot_pos": 0.1,
+        "foot_pos": near,
         "foot_vel": 0.5,
         "foot_contact": 1.0,
         "goal_distance": 0.1,
         "goal_angle": 1.0 / np.pi,
         "fallen": 1.0,
+        "base_up": 1.0,
+        "base_vel": 0.5,
         "action_history": 1.0,
     }
-    scale = np.ones(low_level_size(history), np.float64)
-    for name, part in low_level_slices(history).items():
+    scale = np.ones(low_level_size(history, frame), np.float64)
+    for name, part in low_level_slices(history, frame).items():
         scale[part] = per_slice[name]
     return scale.astype(np.float32)
