@@ -104,6 +104,11 @@ BEYOND: tuple[tuple[str, tuple[str, ...]], ...] = (
         "walk config +next goal +progress facing",
         ("env.on_goal=next", "reward.progress_facing=true"),
     ),
+    ("walk config +body-frame state", ("env.observation_frame=body",)),
+    (
+        "walk config +body-frame state +next goal",
+        ("env.observation_frame=body", "env.on_goal=next"),
+    ),
 )
 
 

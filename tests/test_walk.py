@@ -464,7 +464,9 @@ def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config()
     # the rows beyond are the walk config's row plus their own keys, after the ladder
     every = ablation.all_rows()
     assert every[: len(rows)] == rows and len(every) == len(rows) + len(ablation.BEYOND)
-    (_, facing), (_, chained), (_, both) = every[len(rows) :]
+    (_, facing), (_, chained), (_, both), (_, body), (_, body_chained) = every[len(rows) :]
+    assert body == [*rows[-1][1], "env.observation_frame=body"]
+    assert body_chained == [*body, "env.on_goal=next"]
     assert facing == [*rows[-1][1], "reward.progress_facing=true"]
     assert config_lib.load(ablation.PAPER, facing).reward.progress_facing is True
     assert chained == [*rows[-1][1], "env.on_goal=next"]
