@@ -42,7 +42,7 @@ class SimConfig:
 COMMAND_BASES = ("measured", "target", "stand")
 KEEP_TARGETS = ("hold", "measured")
 ON_GOAL = ("end", "next")
-OBSERVATION_FRAMES = ("world", "body")  # observe.FRAMES (the config may not import the env)
+OBSERVATION_FRAMES = ("world", "body")  # of the low-level state (``observe.in_body_frame``)
 
 
 def _check_range(where: str, name: str, value: float, lo: float, hi: float, unit: str = "") -> None:

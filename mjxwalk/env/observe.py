@@ -24,10 +24,6 @@ from mjxwalk.env import actions, geometry
 NUM_CORNERS = 2 * NUM_FOOT_CORNERS
 
 
-#: The frames the low-level state's positions can be given in (``env.observation_frame``).
-FRAMES = ("world", "body")
-
-
 def low_level_layout(history: int, frame: str = "world") -> tuple[tuple[str, int], ...]:
     """The low-level state vector, in order: (name, size) of each slice.
 
@@ -256,23 +252,20 @@ def in_body_frame(f: Features) -> Features:
     inputs 5 m away (``benchmarks/RESULTS.md``, "The walk depends on where it is")."""
     forward = f.pelvis_xmat[:2, 0] / jnp.maximum(jnp.linalg.norm(f.pelvis_xmat[:2, 0]), 1e-9)
     to_heading = jnp.stack([forward, jnp.stack([-forward[1], forward[0]])])  # rows: x, y axes
-    origin = f.pelvis_pos[:2]
 
-    def point(xy):
-        return (xy - origin) @ to_heading.T
+    def turn(v):  # (x, y) or (x, y, z) vectors: the floor-plane part turned, the height kept
+        return jnp.concatenate([v[..., :2] @ to_heading.T, v[..., 2:]], axis=-1)
 
-    def lift(xyz):  # a point with its height kept
-        return jnp.concatenate([point(xyz[..., :2]), xyz[..., 2:]], axis=-1)
+    def point(p):  # a point on the floor (x, y) or above it (x, y, z), from the pelvis
+        return turn(p.at[..., :2].add(-f.pelvis_pos[:2]))
 
     return f.replace(
-        com=lift(f.com),
+        com=point(f.com),
         cop=point(f.cop),
         support_xy=jnp.where(f.support_mask[:, None], point(f.support_xy), 0.0),
-        foot_pos=lift(f.foot_pos),
-        foot_vel=jnp.concatenate([f.foot_vel[:, :2] @ to_heading.T, f.foot_vel[:, 2:]], axis=-1),
-        base_vel=jnp.concatenate(
-            [f.base_vel[:2] @ to_heading.T, f.base_vel[2:3], f.base_vel[3:]], axis=-1
-        ),
+        foot_pos=point(f.foot_pos),
+        foot_vel=turn(f.foot_vel),
+        base_vel=jnp.concatenate([turn(f.base_vel[:3]), f.base_vel[3:]]),  # angular: own frame
     )
 
 
