@@ -8,7 +8,8 @@
 #                                             # from the tar WALK_TGZ names, if any), then 100
 #                                             # trials at 5 m; the run comes back as a tar
 #   bash benchmarks/device_session.sh ablation  # benchmarks/low_level_ablation.py, ROW_S s a row
-#                                             # (ROWS picks them: 0-8 the ladder, 9-11 beyond)
+#                                             # (ROWS picks them, in order: 0-8 the ladder,
+#                                             # 9-13 beyond); each row comes back as a run tar
 #   bash benchmarks/device_session.sh stress  # benchmarks/stepgen_stress.py: N sequences of L
 #                                             # random legal high-level actions per VARIANTS
 #   bash benchmarks/device_session.sh high    # the high level for TRAIN_S s, then 100 goals
@@ -93,10 +94,16 @@ ablation)
     # sim.physics_step, 10-20 s before), XLA's compiles do not. THREADS 3 (the default) readies
     # the first rows early when a call holds a few rows; THREADS 8 overlaps more compiles for
     # one call of all ten.
+    # Rows run in the order ROWS names them. Each trained row is kept as a run folder and comes
+    # back as ablation-row<index>.tgz: the walk stage goes on with one (WALK_TGZ=ablation-row12.tgz
+    # WALK_RUN=row12; on the machine still warm, WALK_RUN=ablation/row12 alone).
     timeout -k 20 "${ABLATION_S:-540}" "$py" benchmarks/low_level_ablation.py \
         --seconds "${ROW_S:-25}" ${ROWS:+--only "$ROWS"} --threads "${THREADS:-3}" \
-        --json "$OUT/low_level_ablation.json" \
+        --json "$OUT/low_level_ablation.json" --save-runs runs/ablation \
         2>&1 | tee "$OUT/ablation.log"
+    for d in runs/ablation/row*; do
+        [ -d "$d" ] && tar czf "$OUT/ablation-$(basename "$d").tgz" -C runs/ablation "$(basename "$d")"
+    done
     ;;
 stress)
     # Step-generator falls (issue 17): N random legal sequences of L actions from jittered starts,
@@ -140,27 +147,30 @@ high)
     fi
     ;;
 walk)
-    # The low level that is meant to walk (issue 16): train, then evaluate at 5 m. WALK_TGZ (a
-    # tar this stage wrote before, joined from its parts and carried back) resumes that run
-    # instead of starting one; on a machine still warm from the last call, runs/gpu-walk is
-    # still there and `python -m mjxwalk.train --resume --run-dir runs/gpu-walk` does it. The
-    # evaluation compiles in about 90 s on an H100: EVAL_S must allow for it.
+    # The low level that is meant to walk (issue 16): train, then evaluate at 5 m. A run folder
+    # already there is resumed: on a machine still warm from the last call, or unpacked from
+    # WALK_TGZ (a tar this stage or the ablation stage wrote before, joined from its parts and
+    # carried back). The evaluation compiles in about 90 s on an H100: EVAL_S must allow for it.
+    # WALK_RUN names the run folder under runs/ (gpu-walk unless an ablation row goes on).
+    run=runs/${WALK_RUN:-gpu-walk}
     if [ -n "${WALK_TGZ:-}" ]; then
         mkdir -p runs && tar xzf "$WALK_TGZ" -C runs || exit 1
+    fi
+    if [ -d "$run" ]; then
         start="--resume"
     else
         start="--config configs/low_level_walk.yaml"
     fi
     # shellcheck disable=SC2086
-    timeout -k 60 -s TERM "${TRAIN_S:-420}" "$py" -m mjxwalk.train $start --run-dir runs/gpu-walk \
+    timeout -k 60 -s TERM "${TRAIN_S:-420}" "$py" -m mjxwalk.train $start --run-dir "$run" \
         ${EXTRA:-} > "$OUT/walk_train.log" 2>&1
-    timeout -k 20 "${EVAL_S:-150}" "$py" -m mjxwalk.evaluate --run-dir runs/gpu-walk --episodes 100 \
+    timeout -k 20 "${EVAL_S:-150}" "$py" -m mjxwalk.evaluate --run-dir "$run" --episodes 100 \
         --seed 0 --goal-distance 5 --max-seconds "${EVAL_MAX_S:-30}" \
         --json "$OUT/walk_eval${TAG:-}.json" > "$OUT/walk_eval${TAG:-}.log" 2>&1
     tail -n 3 "$OUT/walk_eval${TAG:-}.log"
     # episodes.jsonl (about 30 MB after 8 minutes at 4,096 envs) stays behind; the rest comes
     # back in parts under the tool's 16 MB a file: cat walk.tgz.part* | tar xz -C runs
-    tar czf /tmp/walk.tgz --exclude=episodes.jsonl -C runs gpu-walk
+    tar czf /tmp/walk.tgz --exclude=episodes.jsonl -C "$(dirname "$run")" "$(basename "$run")"
     split -b 15M /tmp/walk.tgz "$OUT/walk.tgz.part"
     ;;
 resume)

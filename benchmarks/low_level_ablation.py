@@ -12,6 +12,11 @@ after it (``BEYOND``) are candidates measured against the walk config in the sam
     python benchmarks/low_level_ablation.py --seconds 40 --json ablation.json        # a GPU
     python benchmarks/low_level_ablation.py --quick                                  # CPU smoke
 
+``--only 12,8`` runs rows 12 and 8, in that order. ``--save-runs DIR`` keeps each trained row as a
+run folder (``DIR/row12`` ...: its config, its chunks' metrics.jsonl and a checkpoint), so that a
+row worth going on with continues under ``python -m mjxwalk.train --resume --run-dir DIR/row12``
+rather than starting again.
+
 Each row reports the training it got in the budget (updates, env steps), how long episodes
 lasted before a fall (in actions and seconds, over the last third of its chunks), and the
 evaluation: goals reached, falls, and mean seconds survived.
@@ -39,9 +44,10 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from updates_per_second import git_commit  # noqa: E402  (benchmarks/ is the script's folder)
 
+from mjxwalk import checkpoint, evaluation, host_loop, metrics_log, rundir  # noqa: E402
 from mjxwalk import config as config_lib  # noqa: E402
-from mjxwalk import evaluation  # noqa: E402
 from mjxwalk import trainer as trainer_lib  # noqa: E402
+from mjxwalk.errors import UserError  # noqa: E402
 from mjxwalk.jax_setup import enable_compilation_cache  # noqa: E402
 
 PAPER = REPO / "configs" / "low_level.yaml"
@@ -143,9 +149,9 @@ def all_rows() -> list[tuple[str, list[str]]]:
     return rows + [(name, [*walk, *added]) for name, added in BEYOND]
 
 
-def build(name: str, overrides: list[str], extra: list[str], backend: str):
+def build(name: str, cfg) -> dict:
+    """A row's trainer, its initial state and its compiled chunk."""
     began = time.monotonic()
-    cfg = config_lib.resolve(config_lib.load(PAPER, [*overrides, *extra]), backend)
     trainer = trainer_lib.make_train(cfg)
     state = trainer.jit_init()(jax.random.PRNGKey(cfg.seed))
     chunk = trainer.jit_chunk().lower(state).compile()
@@ -160,14 +166,17 @@ def build(name: str, overrides: list[str], extra: list[str], backend: str):
 
 
 def train(row: dict, seconds: float, log=print) -> dict:
-    """Chunks until ``seconds`` of wall time have passed; the last third's episodes summarised."""
+    """Chunks until ``seconds`` of wall time have passed; the last third's episodes summarised.
+    Each chunk's metrics.jsonl line (``host_loop.chunk_record``) is kept in ``row["records"]``."""
     trainer, chunk, state = row["trainer"], row["chunk"], row["state"]
     began, summaries = time.monotonic(), []
     while time.monotonic() - began < seconds:
+        tic = time.monotonic()
         state, out = chunk(state)
         jax.block_until_ready(state.updates)
-        summaries.append(trainer.summarise(out))
+        summaries.append(host_loop.chunk_record(trainer, state, out, time.monotonic() - tic))
     elapsed = time.monotonic() - began
+    row["records"] = summaries
     late = summaries[len(summaries) - max(1, len(summaries) // 3) :]
     falls = sum(s["episodes_chunk"] * (s["fall_rate"] or 0.0) for s in late)
     fall_actions = sum(
@@ -196,18 +205,36 @@ def train(row: dict, seconds: float, log=print) -> dict:
     return result
 
 
-def compile_eval(row: dict, trials: int, seconds: float, distance: float, seed: int) -> dict:
-    """The row's evaluation rollout (``mjxwalk.evaluate``'s) at ``distance`` m, compiled now,
-    so that the rows' evaluations compile side by side too."""
+def save_run(row: dict, folder: Path) -> Path:
+    """The trained row as a run folder that ``mjxwalk.train --resume`` continues and
+    ``mjxwalk.evaluate`` reads: its resolved config, its chunks' metrics and a checkpoint of its
+    state (without the replay memory and env states, which a resumed run refills)."""
+    cfg = row["cfg"]
+    run = rundir.prepare(folder, resume=False, overwrite=False, config_dict=config_lib.to_dict(cfg))
+    metrics = metrics_log.JsonlWriter(run.metrics_path)
+    for record in row["records"]:
+        metrics.write(record)
+    metrics.close()
+    ckpts = checkpoint.Checkpoints(run.checkpoints_dir, keep=1)
+    checkpoint.save_state(ckpts, row["state"], cfg)
+    ckpts.close()
+    return run.root
+
+
+def compile_eval(cfg, trials: int, seconds: float, distance: float, seed: int) -> dict:
+    """The row's evaluation rollout (``mjxwalk.evaluate``'s) at ``distance`` m, compiled now
+    from the parameters' shapes alone, so that it compiles beside the training programs and
+    while the rows ahead train."""
     began = time.monotonic()
-    cfg = evaluation.with_goal_distance(row["cfg"], distance)
+    cfg = evaluation.with_goal_distance(cfg, distance)
     trainer = trainer_lib.make_train(cfg)
     env = trainer.env
     max_steps = evaluation.eval_steps(seconds, env.max_steps * env.period, env.period)
     rollout = evaluation.make_rollout(trainer, trials, max_steps, env.substeps)
     carry = jax.jit(rollout.start)(jax.random.PRNGKey(seed), jnp.int32(0))
     until = jnp.int32(max_steps)
-    advance = jax.jit(rollout.advance).lower(row["state"].params, carry, until).compile()
+    params = trainer.abstract_state(jax.random.PRNGKey(cfg.seed)).params
+    advance = jax.jit(rollout.advance).lower(params, carry, until).compile()
     return {
         "rollout": rollout,
         "advance": advance,
@@ -233,7 +260,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seconds", type=float, default=40.0, help="training budget per row")
     parser.add_argument("--rows", type=int, help="only the first ROWS rows of the ladder")
     parser.add_argument(
-        "--only", help="comma-separated row indices to run (default: all; 9 on are BEYOND's)"
+        "--only",
+        help="comma-separated row indices, run in that order (default: all; 9 on are BEYOND's)",
     )
     parser.add_argument("--trials", type=int, default=100, help="evaluation trials per row")
     parser.add_argument("--eval-seconds", type=float, default=20.0, help="cap on each trial")
@@ -242,6 +270,9 @@ def main(argv=None) -> int:
     parser.add_argument("--set", action="append", default=[], help="added to every row")
     parser.add_argument("--threads", type=int, default=8, help="programs compiled at once")
     parser.add_argument("--json", help="write the rows here")
+    parser.add_argument(
+        "--save-runs", metavar="DIR", help="keep each trained row as a run folder DIR/row<index>"
+    )
     parser.add_argument("--quick", action="store_true", help="a tiny CPU smoke run")
     args = parser.parse_args(argv)
     if args.quick:
@@ -255,12 +286,21 @@ def main(argv=None) -> int:
             "train.updates_per_iteration=1",
         ]
         args.trials, args.eval_seconds, args.seconds = 4, 1.0, 1.0
+    every = ladder(args.rows) if args.rows else all_rows()
+    try:
+        picked = pick_rows(args.only, len(every))
+    except UserError as err:
+        parser.error(str(err))
+    if args.save_runs:
+        # what checkpoints keep is the run's, not the recipe's: no replay memory or env states
+        args.set += ["train.save_replay=false", "train.save_env_state=false"]
+        for index in picked:  # refused before anything compiles, never overwritten
+            folder = Path(args.save_runs) / f"row{index}"
+            if folder.exists():
+                parser.error(f"--save-runs: {folder} already exists; name another folder")
     enable_compilation_cache()
     backend = jax.default_backend()
-    variants = ladder(args.rows) if args.rows else all_rows()
-    if args.only:
-        keep = {int(i) for i in args.only.split(",")}
-        variants = [v for i, v in enumerate(variants) if i in keep]
+    variants = [every[i] for i in picked]
     print(
         f"{len(variants)} rows on {jax.devices()[0].device_kind}, {args.seconds:g} s each",
         flush=True,
@@ -269,27 +309,40 @@ def main(argv=None) -> int:
     began = time.monotonic()
     pool = concurrent.futures.ThreadPoolExecutor(args.threads)
 
-    def prepare(variant):  # a row's training and evaluation programs, compiled
-        row = build(*variant, args.set, backend)
-        ev = compile_eval(row, args.trials, args.eval_seconds, args.goal_distance, args.seed)
-        return row, ev
-
-    pending = [pool.submit(prepare, v) for v in variants]
+    configs = [
+        (name, config_lib.resolve(config_lib.load(PAPER, [*overrides, *args.set]), backend))
+        for name, overrides in variants
+    ]
+    # Every training program first, then every evaluation: a row trains as soon as its own
+    # chunk is ready, and its evaluation compiles meanwhile.
+    builds = [pool.submit(build, name, cfg) for name, cfg in configs]
+    evals = [
+        pool.submit(
+            compile_eval, cfg, args.trials, args.eval_seconds, args.goal_distance, args.seed
+        )
+        for _, cfg in configs
+    ]
     results, compile_s = [], 0.0
-    for future in pending:  # in ladder order; the rows behind keep compiling meanwhile
-        row, ev = future.result()
+    for index, built, compiled in zip(picked, builds, evals, strict=True):
+        row = built.result()
         compile_s = time.monotonic() - began
         print(
             f"{row['name']}: ready at {compile_s:.0f} s (train program"
-            f" {row['compile_train_s']:.0f} s, evaluation {ev['compile_eval_s']:.0f} s)",
+            f" {row['compile_train_s']:.0f} s)",
             flush=True,
         )
         trained = train(row, args.seconds)
+        ev = compiled.result()
         t0 = time.monotonic()
         evaluated = run_eval(row, ev)
         print(f"  evaluated in {time.monotonic() - t0:.0f} s: {evaluated}", flush=True)
+        saved = None
+        if args.save_runs:
+            saved = str(save_run(row, Path(args.save_runs) / f"row{index}"))
+            print(f"  saved as {saved}", flush=True)
         results.append(
             {
+                "index": index,
                 "row": row["name"],
                 "num_envs": int(row["cfg"].env.num_envs),
                 "control_hz": row["cfg"].env.control_hz,
@@ -297,6 +350,10 @@ def main(argv=None) -> int:
                 "compile_eval_s": ev["compile_eval_s"],
                 **trained,
                 "eval": evaluated,
+                # the process's wall time when this row was done (its budget's share: compiles
+                # beside other rows, its training, its evaluation and the rows run before it)
+                "done_at_s": time.monotonic() - began,
+                "run_dir": saved,
             }
         )
         del row["chunk"], row["state"]  # free its buffers before the next row trains
@@ -305,6 +362,22 @@ def main(argv=None) -> int:
     pool.shutdown()
     print(format_table(results))
     return 0
+
+
+def pick_rows(only: str | None, count: int) -> list[int]:
+    """The row indices ``--only`` names, in its order (every row when None)."""
+    if not only:
+        return list(range(count))
+    try:
+        picked = [int(i) for i in only.split(",")]
+    except ValueError:
+        raise UserError(f"--only: {only!r} is not a comma-separated list of row indices") from None
+    bad = [i for i in picked if not 0 <= i < count]
+    if bad:
+        raise UserError(f"--only: no row {bad[0]}; the rows are 0 to {count - 1}")
+    if len(set(picked)) != len(picked):
+        raise UserError(f"--only: {only!r} names a row twice")
+    return picked
 
 
 def write_report(args, backend: str, compile_s: float, results: list[dict]) -> None:
