@@ -472,6 +472,15 @@ def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config()
     assert chained == [*rows[-1][1], "env.on_goal=next"]
     cfg = config_lib.load(ablation.PAPER, both)
     assert cfg.env.on_goal == "next" and cfg.reward.progress_facing is True
+    # --only runs the rows in the order it names them, and refuses what names no row
+    assert ablation.pick_rows("12,8", 14) == [12, 8] and ablation.pick_rows(None, 3) == [0, 1, 2]
+    for bad, says in (
+        ("14", "no row 14; the rows are 0 to 13"),
+        ("8,x", "not a comma"),
+        ("8,8", "names a row twice"),
+    ):
+        with pytest.raises(UserError, match=says):
+            ablation.pick_rows(bad, 14)
 
 
 # --- env.observation_frame: body ------------------------------------------------------------
