@@ -8,8 +8,8 @@
 #                                             # from the tar WALK_TGZ names, if any), then 100
 #                                             # trials at 5 m; the run comes back as a tar
 #   bash benchmarks/device_session.sh ablation  # benchmarks/low_level_ablation.py, ROW_S s a row
-#                                             # (ROWS picks them, in order: 0-8 the ladder,
-#                                             # 9-13 beyond); each row comes back as a run tar
+#                                             # (ROWS picks them, in order: 0-9 the ladder,
+#                                             # 10-12 beyond); each row comes back as a run tar
 #   bash benchmarks/device_session.sh stress  # benchmarks/stepgen_stress.py: N sequences of L
 #                                             # random legal high-level actions per VARIANTS
 #   bash benchmarks/device_session.sh high    # the high level for TRAIN_S s, then 100 goals
@@ -100,8 +100,8 @@ ablation)
     # the first rows early when a call holds a few rows; THREADS 8 overlaps more compiles for
     # one call of all ten.
     # Rows run in the order ROWS names them. Each trained row is kept as a run folder and comes
-    # back as ablation-row<index>.tgz: the walk stage goes on with one (WALK_TGZ=ablation-row12.tgz
-    # WALK_RUN=row12; on the machine still warm, WALK_RUN=ablation/row12 alone).
+    # back as ablation-row<index>.tgz: the walk stage goes on with one (WALK_TGZ=ablation-row9.tgz
+    # WALK_RUN=row9; on the machine still warm, WALK_RUN=ablation/row9 alone).
     timeout -k 20 "${ABLATION_S:-540}" "$py" benchmarks/low_level_ablation.py \
         --seconds "${ROW_S:-25}" ${ROWS:+--only "$ROWS"} --threads "${THREADS:-3}" \
         --json "$OUT/low_level_ablation.json" --save-runs runs/ablation \

@@ -12,9 +12,9 @@ after it (``BEYOND``) are candidates measured against the walk config in the sam
     python benchmarks/low_level_ablation.py --seconds 40 --json ablation.json        # a GPU
     python benchmarks/low_level_ablation.py --quick                                  # CPU smoke
 
-``--only 12,8`` runs rows 12 and 8, in that order. ``--save-runs DIR`` keeps each trained row as a
-run folder (``DIR/row12`` ...: its config, its chunks' metrics.jsonl and a checkpoint), so that a
-row worth going on with continues under ``python -m mjxwalk.train --resume --run-dir DIR/row12``
+``--only 9,8`` runs rows 9 and 8, in that order. ``--save-runs DIR`` keeps each trained row as a
+run folder (``DIR/row9`` ...: its config, its chunks' metrics.jsonl and a checkpoint), so that a
+row worth going on with continues under ``python -m mjxwalk.train --resume --run-dir DIR/row9``
 rather than starting again.
 
 Each row reports the training it got in the budget (updates, env steps), how long episodes
@@ -94,26 +94,22 @@ INGREDIENTS: tuple[tuple[str, tuple[str, ...]], ...] = (
         ),
     ),
     (
-        "+epsilon 0.5 -> 0.05 (walk config)",
+        "+epsilon 0.5 -> 0.05",
         ("train.epsilon_start", "train.epsilon_end", "train.epsilon_decay_updates"),
     ),
+    ("+body-frame state (walk config)", ("env.observation_frame",)),
 )
 
 
 #: Rows past the ladder: the walk config (its last row) plus one more ingredient each, literal
 #: ``key=value`` overrides, so that a candidate is measured against the walk config in one run
-#: (``--only 8,9``).
+#: (``--only 9,10``).
 BEYOND: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("walk config +progress facing the goal", ("reward.progress_facing=true",)),
     ("walk config +next goal on reaching one", ("env.on_goal=next",)),
     (
         "walk config +next goal +progress facing",
         ("env.on_goal=next", "reward.progress_facing=true"),
-    ),
-    ("walk config +body-frame state", ("env.observation_frame=body",)),
-    (
-        "walk config +body-frame state +next goal",
-        ("env.observation_frame=body", "env.on_goal=next"),
     ),
 )
 
@@ -261,7 +257,7 @@ def main(argv=None) -> int:
     parser.add_argument("--rows", type=int, help="only the first ROWS rows of the ladder")
     parser.add_argument(
         "--only",
-        help="comma-separated row indices, run in that order (default: all; 9 on are BEYOND's)",
+        help="comma-separated row indices, run in that order (default: all; 10 on are BEYOND's)",
     )
     parser.add_argument("--trials", type=int, default=100, help="evaluation trials per row")
     parser.add_argument("--eval-seconds", type=float, default=20.0, help="cap on each trial")

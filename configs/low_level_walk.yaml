@@ -17,6 +17,8 @@ env:
   goal_min_distance: 1.0
   goal_radius: 0.5
   goal_terminal: false      # beyond: reaching the goal ends the episode but bootstraps
+  observation_frame: body   # beyond: CoM, CoP, support polygon and feet seen from the pelvis,
+                            # plus its tilt and velocity (an IMU): the same state anywhere
   fall_pelvis_z: 0.6
   fall_tilt_deg: 60.0
   contact_height: 0.005

@@ -292,7 +292,8 @@ def test_stand_offset_commands(walk_env, mjx_model):
         ("env.on_goal=stay", "env.on_goal must be one of ['end', 'next']"),
         (["env.on_goal=next", "env.goal_terminal=true"], "it needs goal_terminal: false"),
         (
-            ["env.on_goal=next", "phase=mixed_level", "agent.value=greedy"],
+            ["env.on_goal=next", "phase=mixed_level", "agent.value=greedy"]
+            + ["env.observation_frame=world"],
             "on_goal 'next' is for the low level only",
         ),
     ],
@@ -464,16 +465,17 @@ def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config()
     # the rows beyond are the walk config's row plus their own keys, after the ladder
     every = ablation.all_rows()
     assert every[: len(rows)] == rows and len(every) == len(rows) + len(ablation.BEYOND)
-    (_, facing), (_, chained), (_, both), (_, body), (_, body_chained) = every[len(rows) :]
-    assert body == [*rows[-1][1], "env.observation_frame=body"]
-    assert body_chained == [*body, "env.on_goal=next"]
+    (_, facing), (_, chained), (_, both) = every[len(rows) :]
+    # the last ingredient: the body-frame state, added to the world-frame row before it
+    assert rows[-1][1][len(rows[-2][1]) :] == ['env.observation_frame="body"']
+    assert config_lib.load(ablation.PAPER, rows[-2][1]).env.observation_frame == "world"
     assert facing == [*rows[-1][1], "reward.progress_facing=true"]
     assert config_lib.load(ablation.PAPER, facing).reward.progress_facing is True
     assert chained == [*rows[-1][1], "env.on_goal=next"]
     cfg = config_lib.load(ablation.PAPER, both)
     assert cfg.env.on_goal == "next" and cfg.reward.progress_facing is True
     # --only runs the rows in the order it names them, and refuses what names no row
-    assert ablation.pick_rows("12,8", 14) == [12, 8] and ablation.pick_rows(None, 3) == [0, 1, 2]
+    assert ablation.pick_rows("9,8", 14) == [9, 8] and ablation.pick_rows(None, 3) == [0, 1, 2]
     for bad, says in (
         ("14", "no row 14; the rows are 0 to 13"),
         ("8,x", "not a comma"),
