@@ -291,18 +291,19 @@ def main(argv=None) -> int:
         # What checkpoints keep and where a run stops are the run's, not the recipe's: no replay
         # memory or env states, and the walk config's budget (the paper's 20,000 updates, which
         # the ablation does not stop at, would end a resumed row at once). Neither changes a row.
-        import yaml
-
-        walk_budget = _get(yaml.safe_load(WALK.read_text()), "train.total_updates")
         args.set += [
             "train.save_replay=false",
             "train.save_env_state=false",
-            f"train.total_updates={walk_budget}",
+            f"train.total_updates={config_lib.load(WALK).train.total_updates}",
         ]
         for index in picked:  # refused before anything compiles, never overwritten
             folder = Path(args.save_runs) / f"row{index}"
             if folder.exists():
                 parser.error(f"--save-runs: {folder} already exists; name another folder")
+            try:
+                rundir.check_writable(folder, resume=False)
+            except UserError as err:
+                parser.error(f"--save-runs: {err}")
     enable_compilation_cache()
     backend = jax.default_backend()
     variants = [every[i] for i in picked]
