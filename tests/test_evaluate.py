@@ -193,6 +193,11 @@ def test_table_summary_and_json_agree(evaluated):
     assert f"fell {s['falls']}/{EPISODES}" in line
     assert f"mean actions before fall {s['actions_before_fall_mean']:.2f}" in line
     assert f"mean reward {s['return_mean']:.4f}" in line
+    bands = report["by_goal_bearing"]
+    assert bands == evaluation.by_goal_bearing(trials)
+    assert sum(b["trials"] for b in bands) == EPISODES
+    assert sum(b["falls"] for b in bands) == s["falls"]
+    assert evaluation.format_bearings(bands) in stdout.splitlines()
 
     # a progress line after each one-action segment until every trial has ended
     assert re.search(r"^compiled in \d+\.\d s$", stdout, re.M)
@@ -535,6 +540,27 @@ def test_rows_summary_and_table_of_each_ending():
     no_falls = evaluation.summarise(rows[1:])
     assert no_falls["actions_before_fall_mean"] is None
     assert "mean actions before fall -," in evaluation.format_summary(no_falls)
+
+
+def test_goal_bearing_bands_by_hand():
+    # goals ahead, 30 deg right, 90 deg left (on a band's edge: the upper band), behind-left
+    # at 150 deg and straight behind (180 deg, the last band's closed end)
+    out = _outcome(
+        goal=np.array([[5, 0], [4.33, -2.5], [0, 5], [-4.33, 2.5], [-5, 0]], np.float32),
+        fell=np.array([False, True, False, True, False]),
+        reached_goal=np.array([True, False, True, False, False]),
+    )
+    bands = evaluation.by_goal_bearing(evaluation.trial_rows(out, period=0.5))
+    assert [(b["from_deg"], b["to_deg"]) for b in bands] == [
+        (0, 45), (45, 90), (90, 135), (135, 180)
+    ]  # fmt: skip
+    assert [(b["trials"], b["goals"], b["falls"]) for b in bands] == [
+        (2, 1, 1), (0, 0, 0), (1, 1, 0), (2, 0, 1)
+    ]  # fmt: skip
+    assert evaluation.format_bearings(bands) == (
+        "by goal bearing off the start heading (degrees): 0-45: 1/2 goals, 1 falls;"
+        " 45-90: 0/0 goals, 0 falls; 90-135: 1/1 goals, 0 falls; 135-180: 0/2 goals, 1 falls"
+    )
 
 
 def test_plot_series_skip_missing_values():

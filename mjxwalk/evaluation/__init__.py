@@ -4,7 +4,8 @@
   evaluation (``evaluate``).
 - ``rollout``: the trials on the device (``make_rollout``, ``run_trials``, ``eval_steps``).
 - ``report``: the table, summary, JSON and video (``trial_rows``, ``summarise``,
-  ``format_table``, ``format_summary``, ``write_json``, ``open_video``, ``render_trial``).
+  ``by_goal_bearing``, ``format_table``, ``format_summary``, ``format_bearings``, ``write_json``,
+  ``open_video``, ``render_trial``).
 
 The public names are re-exported here: ``from mjxwalk import evaluation``.
 """
@@ -12,6 +13,8 @@ The public names are re-exported here: ``from mjxwalk import evaluation``.
 from mjxwalk.evaluation.report import (
     COLUMNS,
     Video,
+    by_goal_bearing,
+    format_bearings,
     format_summary,
     format_table,
     open_video,
@@ -42,8 +45,10 @@ __all__ = [
     "Policy",
     "Rollout",
     "Video",
+    "by_goal_bearing",
     "eval_steps",
     "evaluate",
+    "format_bearings",
     "format_summary",
     "format_table",
     "load_config",

@@ -1,9 +1,10 @@
 """The evaluation's report (host side): the table, the summary line, the JSON and the video.
 
 ``trial_rows`` turns the trials' arrays into one JSON-ready row per trial, the columns of the
-paper's Figure 13 extended (``COLUMNS``); ``summarise`` totals them; ``format_table`` and
-``format_summary`` print them; ``write_json`` writes the report. ``open_video`` makes the
-renderer before the trials run and ``render_trial`` writes one trial's MP4 (``mjxwalk.render``).
+paper's Figure 13 extended (``COLUMNS``); ``summarise`` totals them; ``by_goal_bearing`` splits
+them by the goal's direction; ``format_table``, ``format_summary`` and ``format_bearings`` print
+them; ``write_json`` writes the report. ``open_video`` makes the renderer before the trials run
+and ``render_trial`` writes one trial's MP4 (``mjxwalk.render``).
 """
 
 from __future__ import annotations
@@ -105,6 +106,35 @@ def summarise(rows: Sequence[dict]) -> dict:
         "final_distance_mean": _mean([r["final_distance"] for r in rows]),
         "dangerous_attempts": sum(r["dangerous_attempts"] for r in rows),
     }
+
+
+def by_goal_bearing(rows: Sequence[dict], sectors: int = 4) -> list[dict]:
+    """Trials, goals and falls by how far the goal lies off the start heading, in ``sectors``
+    equal bands of 0-180 degrees (left and right together): which directions the policy fails.
+
+    Every start stands its pelvis at the origin facing +x (``Scene.start``: the stand pose,
+    joints jittered, not the root), so a goal's bearing is the angle of its (x, y)."""
+    width = 180.0 / sectors
+    bands = [
+        {"from_deg": k * width, "to_deg": (k + 1) * width, "trials": 0, "goals": 0, "falls": 0}
+        for k in range(sectors)
+    ]
+    for r in rows:
+        bearing = abs(math.degrees(math.atan2(r["goal"][1], r["goal"][0])))
+        band = bands[min(int(bearing // width), sectors - 1)]
+        band["trials"] += 1
+        band["goals"] += bool(r["reached_goal"])
+        band["falls"] += bool(r["fell"])
+    return bands
+
+
+def format_bearings(bands: Sequence[dict]) -> str:
+    """The bearing bands as one line."""
+    parts = [
+        f"{b['from_deg']:g}-{b['to_deg']:g}: {b['goals']}/{b['trials']} goals, {b['falls']} falls"
+        for b in bands
+    ]
+    return "by goal bearing off the start heading (degrees): " + "; ".join(parts)
 
 
 def _cell(value, fmt: str) -> str:

@@ -152,8 +152,10 @@ def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None
     )
     rows = report_lib.trial_rows(out, env.period)
     summary = report_lib.summarise(rows)
+    bearings = report_lib.by_goal_bearing(rows)
     print(report_lib.format_table(rows))
-    print(report_lib.format_summary(summary), flush=True)
+    print(report_lib.format_summary(summary))
+    print(report_lib.format_bearings(bearings), flush=True)
 
     report = {
         "run_dir": str(run.root),
@@ -168,6 +170,7 @@ def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None
         "goal_distance": cfg.env.goal_distance or None,
         "trials": rows,
         "summary": summary,
+        "by_goal_bearing": bearings,
         "plots": None,
         "video": None,
     }
