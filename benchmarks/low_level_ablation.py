@@ -111,6 +111,9 @@ BEYOND: tuple[tuple[str, tuple[str, ...]], ...] = (
         "walk config +next goal +progress facing",
         ("env.on_goal=next", "reward.progress_facing=true"),
     ),
+    # the walk config falls at a median 3.7 s; gamma 0.97 at 50 Hz looks 0.67 s ahead
+    # (1 / (1 - gamma) steps), 0.99 looks 2 s ahead: long enough to see a fall coming
+    ("walk config +discount 0.99", ("agent.gamma=0.99",)),
 )
 
 

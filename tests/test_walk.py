@@ -465,7 +465,7 @@ def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config()
     # the rows beyond are the walk config's row plus their own keys, after the ladder
     every = ablation.all_rows()
     assert every[: len(rows)] == rows and len(every) == len(rows) + len(ablation.BEYOND)
-    (_, facing), (_, chained), (_, both) = every[len(rows) :]
+    (_, facing), (_, chained), (_, both), (_, far) = every[len(rows) :]
     # the last ingredient: the body-frame state, added to the world-frame row before it
     assert rows[-1][1][len(rows[-2][1]) :] == ['env.observation_frame="body"']
     assert config_lib.load(ablation.PAPER, rows[-2][1]).env.observation_frame == "world"
@@ -474,6 +474,8 @@ def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config()
     assert chained == [*rows[-1][1], "env.on_goal=next"]
     cfg = config_lib.load(ablation.PAPER, both)
     assert cfg.env.on_goal == "next" and cfg.reward.progress_facing is True
+    assert far == [*rows[-1][1], "agent.gamma=0.99"]
+    assert config_lib.load(ablation.PAPER, far).agent.gamma == 0.99
     # --only runs the rows in the order it names them, and refuses what names no row
     assert ablation.pick_rows("9,8", 14) == [9, 8] and ablation.pick_rows(None, 3) == [0, 1, 2]
     for bad, says in (
