@@ -12,10 +12,13 @@ after it (``BEYOND``) are candidates measured against the walk config in the sam
     python benchmarks/low_level_ablation.py --seconds 40 --json ablation.json        # a GPU
     python benchmarks/low_level_ablation.py --quick                                  # CPU smoke
 
-``--only 9,8`` runs rows 9 and 8, in that order. ``--save-runs DIR`` keeps each trained row as a
-run folder (``DIR/row9`` ...: its config, its chunks' metrics.jsonl and a checkpoint), so that a
-row worth going on with continues under ``python -m mjxwalk.train --resume --run-dir DIR/row9``
-rather than starting again.
+``--only 9,8`` runs rows 9 and 8, in that order. ``--updates N`` trains every row to N updates
+instead of for ``--seconds``: on a machine whose cores the later rows' compiles share with the
+rows training, a wall-clock budget buys the first rows fewer updates.
+
+``--save-runs DIR`` keeps each trained row as a run folder (``DIR/row9`` ...: its config, its
+chunks' metrics.jsonl and a checkpoint), so that a row worth going on with continues under
+``python -m mjxwalk.train --resume --run-dir DIR/row9`` rather than starting again.
 
 Each row reports the training it got in the budget (updates, env steps), how long episodes
 lasted before a fall (in actions and seconds, over the last third of its chunks), and the
@@ -164,12 +167,21 @@ def build(name: str, cfg) -> dict:
     }
 
 
-def train(row: dict, seconds: float, log=print) -> dict:
-    """Chunks until ``seconds`` of wall time have passed; the last third's episodes summarised.
-    Each chunk's metrics.jsonl line (``host_loop.chunk_record``) is kept in ``row["records"]``."""
+def within_budget(elapsed: float, updates: int, seconds: float | None, budget: int | None) -> bool:
+    """Whether a row trains another chunk: under ``budget`` updates when one is set, else under
+    ``seconds`` of wall time."""
+    if budget is not None:
+        return updates < budget
+    return elapsed < seconds
+
+
+def train(row: dict, seconds: float | None, log=print, updates: int | None = None) -> dict:
+    """Chunks until ``seconds`` of wall time have passed, or, with ``updates``, until the row
+    has made that many (``within_budget``); the last third's episodes summarised. Each chunk's
+    metrics.jsonl line (``host_loop.chunk_record``) is kept in ``row["records"]``."""
     trainer, chunk, state = row["trainer"], row["chunk"], row["state"]
     began, summaries = time.monotonic(), []
-    while time.monotonic() - began < seconds:
+    while within_budget(time.monotonic() - began, int(state.updates), seconds, updates):
         tic = time.monotonic()
         state, out = chunk(state)
         jax.block_until_ready(state.updates)
@@ -256,7 +268,17 @@ def run_eval(row: dict, ev: dict) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=40.0, help="training budget per row")
+    budget = parser.add_mutually_exclusive_group()
+    budget.add_argument(
+        "--seconds", type=float, help="training budget per row, in wall-clock seconds (default 40)"
+    )
+    budget.add_argument(
+        "--updates",
+        type=int,
+        help="train every row to this many updates instead (equal work, where rows share the"
+        " machine with the compiles of the rows after them); a row stops at the chunk that"
+        " reaches it",
+    )
     parser.add_argument("--rows", type=int, help="only the first ROWS rows of the ladder")
     parser.add_argument(
         "--only",
@@ -284,7 +306,15 @@ def main(argv=None) -> int:
             "train.iterations_per_chunk=2",
             "train.updates_per_iteration=1",
         ]
-        args.trials, args.eval_seconds, args.seconds = 4, 1.0, 1.0
+        args.trials, args.eval_seconds = 4, 1.0
+        if args.updates is None:
+            args.seconds = 1.0
+    if args.updates is None and args.seconds is None:
+        args.seconds = 40.0
+    if args.updates is not None and args.updates < 1:
+        parser.error(f"--updates must be at least 1, got {args.updates}")
+    if args.seconds is not None and not args.seconds > 0:
+        parser.error(f"--seconds must be positive, got {args.seconds:g}")
     every = ladder(args.rows) if args.rows else all_rows()
     try:
         picked = pick_rows(args.only, len(every))
@@ -310,10 +340,8 @@ def main(argv=None) -> int:
     enable_compilation_cache()
     backend = jax.default_backend()
     variants = [every[i] for i in picked]
-    print(
-        f"{len(variants)} rows on {jax.devices()[0].device_kind}, {args.seconds:g} s each",
-        flush=True,
-    )
+    each = f"{args.updates} updates" if args.updates else f"{args.seconds:g} s"
+    print(f"{len(variants)} rows on {jax.devices()[0].device_kind}, {each} each", flush=True)
 
     began = time.monotonic()
     pool = concurrent.futures.ThreadPoolExecutor(args.threads)
@@ -340,7 +368,7 @@ def main(argv=None) -> int:
             f" {row['compile_train_s']:.0f} s)",
             flush=True,
         )
-        trained = train(row, args.seconds)
+        trained = train(row, args.seconds, updates=args.updates)
         ev = compiled.result()
         t0 = time.monotonic()
         evaluated = run_eval(row, ev)
@@ -396,7 +424,8 @@ def write_report(args, backend: str, compile_s: float, results: list[dict]) -> N
         "jax": jax.__version__,
         "python": platform.python_version(),
         "commit": git_commit(),
-        "seconds_per_row": args.seconds,
+        "seconds_per_row": args.seconds,  # None when the budget is --updates
+        "updates_per_row": args.updates,
         "seconds_until_last_row_ready": compile_s,
         "goal_distance": args.goal_distance,
         "eval_trials": args.trials,

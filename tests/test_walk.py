@@ -444,14 +444,37 @@ def test_figure14_from_chunk_means(tmp_path):
     assert plots.goal_panel(chained)[0] == "goals_per_episode"
 
 
-def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config():
+def _ablation():
+    """benchmarks/low_level_ablation.py as a module."""
     import sys
 
     sys.path.insert(0, str(REPO / "benchmarks"))
     try:
-        import low_level_ablation as ablation
+        import low_level_ablation
     finally:
         sys.path.remove(str(REPO / "benchmarks"))
+    return low_level_ablation
+
+
+def test_ablation_budget_is_wall_time_or_updates(capsys):
+    ablation = _ablation()
+    assert ablation.within_budget(19.9, 5, seconds=20.0, budget=None)
+    assert not ablation.within_budget(20.0, 5, seconds=20.0, budget=None)
+    # with an update budget the wall time does not count: a slow row still gets its updates
+    assert ablation.within_budget(1e6, 99, seconds=None, budget=100)
+    assert not ablation.within_budget(0.0, 100, seconds=None, budget=100)
+    for argv, says in (
+        (["--updates", "0"], "--updates must be at least 1, got 0"),
+        (["--seconds", "0"], "--seconds must be positive, got 0"),
+        (["--seconds", "5", "--updates", "5"], "not allowed with argument"),
+    ):
+        with pytest.raises(SystemExit) as stop:
+            ablation.main(argv)
+        assert stop.value.code == 2 and says in capsys.readouterr().err
+
+
+def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config():
+    ablation = _ablation()
     rows = ablation.ladder()
     assert [name for name, _ in rows] == [name for name, _ in ablation.INGREDIENTS]
     for (_, before), (_, after) in zip(rows, rows[1:], strict=False):
