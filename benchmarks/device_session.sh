@@ -8,8 +8,8 @@
 #                                             # from the tar WALK_TGZ names, if any), then 100
 #                                             # trials at 5 m; the run comes back as a tar
 #   bash benchmarks/device_session.sh ablation  # benchmarks/low_level_ablation.py, ROW_S s a row
-#                                             # (ROWS picks them, in order: 0-9 the ladder,
-#                                             # 10-13 beyond); each row comes back as a run tar
+#                                             # (ROWS picks them, in order: 0-10 the ladder,
+#                                             # 11-13 beyond); each row comes back as a run tar
 #   bash benchmarks/device_session.sh stress  # benchmarks/stepgen_stress.py: N sequences of L
 #                                             # random legal high-level actions per VARIANTS
 #   bash benchmarks/device_session.sh high    # the high level for TRAIN_S s, then 100 goals

@@ -57,7 +57,8 @@ PAPER = REPO / "configs" / "low_level.yaml"
 WALK = REPO / "configs" / "low_level_walk.yaml"
 
 #: The walk config's keys, grouped by ingredient in the order they are added. A row of the
-#: ladder is the paper's config plus the keys of every ingredient up to it.
+#: ladder is the paper's config plus the keys of every ingredient up to it, each at the walk
+#: config's value, or at the value written after ``=`` where the ladder passed through another.
 INGREDIENTS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("paper", ()),
     (
@@ -73,7 +74,9 @@ INGREDIENTS: tuple[tuple[str, tuple[str, ...]], ...] = (
         ),
     ),
     ("+progress reward, goal bootstrap", ("reward.progress", "env.goal_terminal")),
-    ("+discount 0.97", ("agent.gamma",)),
+    # the walk config's discount was 0.97 until session 13 made it 0.99 (the last row): the
+    # rows between keep 0.97, as they were measured
+    ("+discount 0.97", ("agent.gamma=0.97",)),
     ("+factorised value", ("agent.value",)),
     ("+3-step double Q", ("agent.n_step", "agent.double_q", "agent.target_refresh")),
     (
@@ -100,13 +103,16 @@ INGREDIENTS: tuple[tuple[str, tuple[str, ...]], ...] = (
         "+epsilon 0.5 -> 0.05",
         ("train.epsilon_start", "train.epsilon_end", "train.epsilon_decay_updates"),
     ),
-    ("+body-frame state (walk config)", ("env.observation_frame",)),
+    ("+body-frame state", ("env.observation_frame",)),
+    # the body frame falls at a median 3.7 s; gamma 0.97 at 50 Hz looks 0.67 s ahead
+    # (1 / (1 - gamma) steps), 0.99 looks 2 s ahead: long enough to see a fall coming
+    ("+discount 0.99 (walk config)", ("agent.gamma",)),
 )
 
 
 #: Rows past the ladder: the walk config (its last row) plus one more ingredient each, literal
 #: ``key=value`` overrides, so that a candidate is measured against the walk config in one run
-#: (``--only 9,10``).
+#: (``--only 10,11``).
 BEYOND: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("walk config +progress facing the goal", ("reward.progress_facing=true",)),
     ("walk config +next goal on reaching one", ("env.on_goal=next",)),
@@ -114,10 +120,12 @@ BEYOND: tuple[tuple[str, tuple[str, ...]], ...] = (
         "walk config +next goal +progress facing",
         ("env.on_goal=next", "reward.progress_facing=true"),
     ),
-    # the walk config falls at a median 3.7 s; gamma 0.97 at 50 Hz looks 0.67 s ahead
-    # (1 / (1 - gamma) steps), 0.99 looks 2 s ahead: long enough to see a fall coming
-    ("walk config +discount 0.99", ("agent.gamma=0.99",)),
 )
+
+
+def _assignment(walk: dict, key: str) -> str:
+    """``key=value``: as written, or at the walk config's value."""
+    return key if "=" in key else f"{key}={json.dumps(_get(walk, key))}"
 
 
 def _get(raw: dict, dotted: str):
@@ -140,7 +148,7 @@ def ladder(rows: int | None = None) -> list[tuple[str, list[str]]]:
     out, keys = [], []
     for name, added in INGREDIENTS[: rows or len(INGREDIENTS)]:
         keys = keys + list(added)
-        out.append((name, [PAPER_CHUNK, *(f"{k}={json.dumps(_get(walk, k))}" for k in keys)]))
+        out.append((name, [PAPER_CHUNK, *(_assignment(walk, k) for k in keys)]))
     return out
 
 
@@ -282,7 +290,7 @@ def main(argv=None) -> int:
     parser.add_argument("--rows", type=int, help="only the first ROWS rows of the ladder")
     parser.add_argument(
         "--only",
-        help="comma-separated row indices, run in that order (default: all; 10 on are BEYOND's)",
+        help="comma-separated row indices, run in that order (default: all; 11 on are BEYOND's)",
     )
     parser.add_argument("--trials", type=int, default=100, help="evaluation trials per row")
     parser.add_argument("--eval-seconds", type=float, default=20.0, help="cap on each trial")

@@ -45,7 +45,7 @@ agent:
   hidden: [512, 512]
   layer_norm: true          # beyond
   activation: relu
-  gamma: 0.97               # beyond: about 1.3 s ahead at 50 Hz (the paper's 0.5 is 40 ms here)
+  gamma: 0.99               # beyond: about 2 s ahead at 50 Hz (the paper's 0.5 is 40 ms here)
   n_step: 3                 # beyond: 3-step returns
   double_q: true            # beyond
   l1: 0.0

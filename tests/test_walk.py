@@ -488,17 +488,19 @@ def test_ablation_ladder_adds_one_ingredient_a_row_and_ends_at_the_walk_config()
     # the rows beyond are the walk config's row plus their own keys, after the ladder
     every = ablation.all_rows()
     assert every[: len(rows)] == rows and len(every) == len(rows) + len(ablation.BEYOND)
-    (_, facing), (_, chained), (_, both), (_, far) = every[len(rows) :]
-    # the last ingredient: the body-frame state, added to the world-frame row before it
-    assert rows[-1][1][len(rows[-2][1]) :] == ['env.observation_frame="body"']
-    assert config_lib.load(ablation.PAPER, rows[-2][1]).env.observation_frame == "world"
+    (_, facing), (_, chained), (_, both) = every[len(rows) :]
+    # the last two ingredients: the body-frame state, added to the world-frame row before it,
+    # then the discount 0.99 in place of the 0.97 that the rows before it keep
+    assert rows[-2][1][len(rows[-3][1]) :] == ['env.observation_frame="body"']
+    assert config_lib.load(ablation.PAPER, rows[-3][1]).env.observation_frame == "world"
+    assert rows[-1][1][len(rows[-2][1]) :] == ["agent.gamma=0.99"]
+    gammas = [config_lib.load(ablation.PAPER, o).agent.gamma for _, o in rows]
+    assert gammas == [0.5, 0.5, 0.5] + [0.97] * 7 + [0.99]
     assert facing == [*rows[-1][1], "reward.progress_facing=true"]
     assert config_lib.load(ablation.PAPER, facing).reward.progress_facing is True
     assert chained == [*rows[-1][1], "env.on_goal=next"]
     cfg = config_lib.load(ablation.PAPER, both)
     assert cfg.env.on_goal == "next" and cfg.reward.progress_facing is True
-    assert far == [*rows[-1][1], "agent.gamma=0.99"]
-    assert config_lib.load(ablation.PAPER, far).agent.gamma == 0.99
     # --only runs the rows in the order it names them, and refuses what names no row
     assert ablation.pick_rows("9,8", 14) == [9, 8] and ablation.pick_rows(None, 3) == [0, 1, 2]
     for bad, says in (
