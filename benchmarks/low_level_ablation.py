@@ -278,7 +278,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     budget = parser.add_mutually_exclusive_group()
     budget.add_argument(
-        "--seconds", type=float, help="training budget per row, in wall-clock seconds (default 40)"
+        "--seconds",
+        type=float,
+        default=40.0,
+        help="training budget per row, wall-clock seconds (default 40)",
     )
     budget.add_argument(
         "--updates",
@@ -314,11 +317,9 @@ def main(argv=None) -> int:
             "train.iterations_per_chunk=2",
             "train.updates_per_iteration=1",
         ]
-        args.trials, args.eval_seconds = 4, 1.0
-        if args.updates is None:
-            args.seconds = 1.0
-    if args.updates is None and args.seconds is None:
-        args.seconds = 40.0
+        args.trials, args.eval_seconds, args.seconds = 4, 1.0, 1.0
+    if args.updates is not None:  # the budget is the updates; no wall-clock one
+        args.seconds = None
     if args.updates is not None and args.updates < 1:
         parser.error(f"--updates must be at least 1, got {args.updates}")
     if args.seconds is not None and not args.seconds > 0:
