@@ -2,7 +2,7 @@
 
     python -m mjxwalk.evaluate --run-dir DIR [--step N] [--episodes N] [--seed S]
         [--max-seconds S] [--json FILE] [--plots DIR] [--video FILE] [--video-trial K]
-        [--safe-mode]
+        [--safe-mode] [--push N]
 
 It restores a checkpoint of the run (the latest, or ``--step N``) with the run's saved
 ``config.yaml`` and nothing else, and runs ``--episodes`` trials in parallel on the device, each
@@ -68,6 +68,16 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of newtons, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of newtons >= 0, got {text}")
+    return value
+
+
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = ArgumentParser(prog="mjxwalk.evaluate", description=__doc__.splitlines()[0])
     parser.add_argument("--run-dir", required=True, help="the run folder to evaluate")
@@ -110,6 +120,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         type=_non_negative_int,
         default=0,
         help="the trial --video renders (default 0)",
+    )
+    parser.add_argument(
+        "--push",
+        type=_non_negative_float,
+        default=0.0,
+        metavar="N",
+        help="push every trial's pelvis with N newtons, horizontally, for 0.1 s in a random"
+        " direction, once in every 4-6 s (default 0: no pushes; env steps of at most 0.1 s only)",
     )
     parser.add_argument(
         "--safe-mode",

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mjxwalk import atlas, render
+from mjxwalk.evaluation import push as push_lib
 
 COLUMNS = (
     # (header, row key, format)
@@ -81,6 +82,15 @@ def trial_rows(out: dict, period: float) -> list[dict]:
     return rows
 
 
+def with_pushes(rows: Sequence[dict], push_start_step, period: float) -> list[dict]:
+    """``rows`` with each trial's ``pushes`` (given while it ran) and ``fell_after_push``
+    (a fall at most ``push.FALL_WINDOW_SECONDS`` after a push began), from the schedule."""
+    return [
+        {**r, **push_lib.count(push_start_step[i], r["actions"], r["fell"], period)}
+        for i, r in enumerate(rows)
+    ]
+
+
 def _mean(values: Sequence[float]) -> float | None:
     values = [v for v in values if v is not None]
     return sum(values) / len(values) if values else None
@@ -105,6 +115,15 @@ def summarise(rows: Sequence[dict]) -> dict:
         "return_mean": _mean([r["return"] for r in rows]),
         "final_distance_mean": _mean([r["final_distance"] for r in rows]),
         "dangerous_attempts": sum(r["dangerous_attempts"] for r in rows),
+        # with --push only: the pushes the trials were given, and the falls that followed one
+        **(
+            {
+                "pushes_given": sum(r["pushes"] for r in rows),
+                "falls_after_push": sum(r["fell_after_push"] for r in rows),
+            }
+            if rows and "pushes" in rows[0]
+            else {}
+        ),
     }
 
 
@@ -135,6 +154,16 @@ def format_bearings(bands: Sequence[dict]) -> str:
         for b in bands
     ]
     return "by goal bearing off the start heading (degrees): " + "; ".join(parts)
+
+
+def format_pushes(newtons: float, summary: dict) -> str:
+    """The push line: the pushes given and the falls within the window after one."""
+    return (
+        f"pushes: {newtons:g} N for {push_lib.PUSH_SECONDS:g} s every"
+        f" {push_lib.GAP_SECONDS[0]:g}-{push_lib.GAP_SECONDS[1]:g} s, {summary['pushes_given']}"
+        f" given, {summary['falls_after_push']} falls within"
+        f" {push_lib.FALL_WINDOW_SECONDS:g} s of one"
+    )
 
 
 def _cell(value, fmt: str) -> str:

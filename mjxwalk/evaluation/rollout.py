@@ -17,6 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjxwalk.evaluation import push as push_lib
+
 
 def eval_steps(max_seconds: float | None, episode_seconds: float, period: float) -> int:
     """Env steps a trial may last: ``--max-seconds`` (default ``episode_seconds``) in whole
@@ -44,8 +46,19 @@ class Rollout:
     result: Callable
 
 
-def make_rollout(trainer, num_trials: int, max_steps: int, every: int) -> Rollout:
+def make_rollout(
+    trainer,
+    num_trials: int,
+    max_steps: int,
+    every: int,
+    push_newtons: float = 0.0,
+    push_gap=push_lib.GAP_SECONDS,
+) -> Rollout:
     """The ``Rollout`` of ``num_trials`` trials of at most ``max_steps`` env steps.
+
+    With ``push_newtons`` > 0 every trial is pushed on the pelvis (``evaluation.push``); with 0
+    the program has no push in it at all, so it is the same as before pushes existed.
+    ``push_gap`` (s) is the range of the gaps between pushes.
 
     Every trial steps with ``step_traced`` so that the program, and so the table, is the same
     with or without ``--video``; only ``video_trial``'s poses are kept, (max_steps,
@@ -54,10 +67,16 @@ def make_rollout(trainer, num_trials: int, max_steps: int, every: int) -> Rollou
     ``result`` returns a dict of arrays: ``ended``, ``steps``, ``fell``, ``reached_goal``,
     ``truncated``, ``invalid``, ``total_return``, ``distance``, ``dangerous`` (the first
     episode's outcome, (N,)); ``goal`` (N, 2) and ``start_distance`` (N,); ``qpos0`` and
-    ``trace`` of the video trial; ``iterations`` (env steps the loop ran); ``first_action``.
+    ``trace`` of the video trial; ``iterations`` (env steps the loop ran); ``first_action``;
+    with pushes, ``push_start_step`` and ``push_angle`` (N, K), the schedule.
+
+    Raises:
+        ValueError: pushes on an env whose command period is longer than a push.
     """
     env = trainer.env
     frames = env.substeps // every
+    pushing = push_newtons > 0
+    push_len = push_lib.push_steps(env.period) if pushing else 0
 
     def outcome_of(state):
         return {
@@ -87,6 +106,9 @@ def make_rollout(trainer, num_trials: int, max_steps: int, every: int) -> Rollou
             "goal": state.goal,
             "start_distance": state.start_distance,
             "qpos0": state.data.qpos[video_trial],
+            "pushes": push_lib.schedule(key, num_trials, max_steps, env.period, push_gap)
+            if pushing
+            else {},
         }
 
     def advance(params, carry, until):
@@ -98,6 +120,9 @@ def make_rollout(trainer, num_trials: int, max_steps: int, every: int) -> Rollou
             key = jax.random.fold_in(c["act_key"], t)
             acted = trainer.act(params, state, key, t, explore_on=False)
             action, attempted = acted.action, acted.attempted
+            if pushing:  # set for this step's sub-steps, cleared (zero force) between pushes
+                force = push_lib.force_at(c["pushes"], t, push_newtons, push_len)
+                state = state.replace(data=push_lib.apply(state.data, force, env.atlas.pelvis_body))
             state, qpos = jax.vmap(lambda s, a, d: env.step_traced(s, a, every, d))(
                 state, action, attempted
             )
@@ -127,6 +152,7 @@ def make_rollout(trainer, num_trials: int, max_steps: int, every: int) -> Rollou
             "trace": carry["trace"],
             "iterations": carry["t"],
             "first_action": carry["first_action"],
+            **{f"push_{k}": v for k, v in carry["pushes"].items()},
         }
 
     return Rollout(start=start, advance=advance, result=result)

@@ -17,6 +17,7 @@ import jax
 from mjxwalk import checkpoint, plots, render, rundir, trainer
 from mjxwalk import config as config_lib
 from mjxwalk.errors import UserError
+from mjxwalk.evaluation import push as push_lib
 from mjxwalk.evaluation import report as report_lib
 from mjxwalk.evaluation import rollout as rollout_lib
 from mjxwalk.jax_setup import enable_compilation_cache
@@ -145,23 +146,34 @@ def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None
         + (f", goals {cfg.env.goal_distance:g} m away" if cfg.env.goal_distance > 0 else ""),
         flush=True,
     )
-    rollout = rollout_lib.make_rollout(policy.trainer, args.episodes, max_steps, every)
+    push_newtons = getattr(args, "push", 0.0) or 0.0
+    try:
+        rollout = rollout_lib.make_rollout(
+            policy.trainer, args.episodes, max_steps, every, push_newtons
+        )
+    except ValueError as err:  # a push longer than the env's command period
+        raise UserError(f"--push {push_newtons:g} N on phase {cfg.phase}: {err}") from None
     # the video trial is an argument, not a constant, so every choice shares one program
     out = rollout_lib.run_trials(
         rollout, policy.params, jax.random.PRNGKey(args.seed), args.video_trial, max_steps
     )
     rows = report_lib.trial_rows(out, env.period)
+    if push_newtons > 0:
+        rows = report_lib.with_pushes(rows, out["push_start_step"], env.period)
     summary = report_lib.summarise(rows)
     bearings = report_lib.by_goal_bearing(rows)
     print(report_lib.format_table(rows))
     print(report_lib.format_summary(summary))
     print(report_lib.format_bearings(bearings), flush=True)
+    if push_newtons > 0:
+        print(report_lib.format_pushes(push_newtons, summary), flush=True)
 
     report = {
         "run_dir": str(run.root),
         "checkpoint": policy.step,
         "updates": policy.updates,
         "phase": cfg.phase,
+        "train_seed": cfg.seed,
         "seed": args.seed,
         "episodes": args.episodes,
         "max_seconds": max_steps * env.period,
@@ -171,6 +183,9 @@ def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None
         "trials": rows,
         "summary": summary,
         "by_goal_bearing": bearings,
+        "push": push_newtons,
+        "push_seconds": push_lib.PUSH_SECONDS if push_newtons > 0 else None,
+        "push_gap_seconds": list(push_lib.GAP_SECONDS) if push_newtons > 0 else None,
         "plots": None,
         "video": None,
     }
