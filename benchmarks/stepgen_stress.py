@@ -45,7 +45,8 @@ from mujoco import mjx  # noqa: E402
 from updates_per_second import git_commit  # noqa: E402  (benchmarks/ is the script's folder)
 
 from mjxwalk import config as config_lib  # noqa: E402
-from mjxwalk.env import macro, stepgen  # noqa: E402
+from mjxwalk import macro  # noqa: E402
+from mjxwalk.env import stepgen  # noqa: E402
 from mjxwalk.env.step_level import StepLevelEnv  # noqa: E402
 from mjxwalk.jax_setup import enable_compilation_cache  # noqa: E402
 

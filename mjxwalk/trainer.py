@@ -31,11 +31,11 @@ from flax import struct
 from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from mjxwalk import chunk_metrics, parallel
+from mjxwalk import actions, chunk_metrics, parallel
 from mjxwalk.agent import anneal, explore, factorised, loss, nstep, replay, spaces
 from mjxwalk.agent.network import QNetwork
 from mjxwalk.config import Config, derive, gait_params
-from mjxwalk.env import actions, observe
+from mjxwalk.env import observe
 from mjxwalk.env.base import Env, TransitionCore
 from mjxwalk.env.registry import make_env
 

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxwalk.env import actions
+from mjxwalk import actions
 
 
 def values(**joints):

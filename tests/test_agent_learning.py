@@ -8,8 +8,8 @@ import numpy as np
 import optax
 import pytest
 
+from mjxwalk import actions
 from mjxwalk.agent import explore, loss, network, replay
-from mjxwalk.env import actions
 
 # ---------------------------------------------------------------------------------- TD target
 

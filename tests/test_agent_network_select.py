@@ -9,8 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjxwalk import actions
 from mjxwalk.agent import network, select
-from mjxwalk.env import actions
 
 OBS_DIM = 11
 

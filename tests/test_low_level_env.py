@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjxwalk.env import actions, observe
+from mjxwalk import actions
+from mjxwalk.env import observe
 
 WALK_KNEE = 3  # l_leg_kny in the walking order
 WALK_HPZ = 0  # l_leg_hpz

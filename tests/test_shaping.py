@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from flax import struct as flax_struct
 
-from mjxwalk.env import actions
+from mjxwalk import actions
 from mjxwalk.shaping import convert, record
 from mjxwalk.shaping.explorer import Shaping
 

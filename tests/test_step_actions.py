@@ -10,8 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjxwalk import actions, macro
 from mjxwalk.agent import anneal, select
-from mjxwalk.env import actions, macro, step_reward
+from mjxwalk.env import step_reward
 
 NONE = macro.NO_ACTION
 

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from mjxwalk import config as config_lib
-from mjxwalk.env import macro, step_reward
+from mjxwalk import macro
+from mjxwalk.env import step_reward
 from mjxwalk.env.observe import slices_of
 from mjxwalk.env.step_level import StepLevelEnv, high_level_layout
 

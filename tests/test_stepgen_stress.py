@@ -15,7 +15,7 @@ import sys
 import pytest
 
 from mjxwalk import config as config_lib
-from mjxwalk.env import macro
+from mjxwalk import macro
 from mjxwalk.env.step_level import StepLevelEnv
 from tests.conftest import REPO
 

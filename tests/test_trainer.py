@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import yaml
 
+from mjxwalk import actions
 from mjxwalk import config as config_lib
 from mjxwalk import trainer as trainer_lib
 from mjxwalk.agent.spaces import base3_index
 from mjxwalk.checkpoint import Checkpoints, restore_state, save_state
-from mjxwalk.env import actions
 from mjxwalk.metrics_log import read_jsonl
 
 from .conftest import REPO, TINY_CONFIG, run_python

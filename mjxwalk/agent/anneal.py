@@ -2,7 +2,7 @@
 
 The annealing starts from the action the network chose. Each iteration draws a random
 alternative, predicts the state each of the two would lead to with the displacement model
-(``mjxwalk.env.macro.predict``), and compares their energies (Eq. 8):
+(``mjxwalk.macro.predict``), and compares their energies (Eq. 8):
 
     E = d / d0 + 2 |theta| / pi     if the action is not dangerous,  3 otherwise,
 
@@ -22,7 +22,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from mjxwalk.env import macro
+from mjxwalk import macro
 
 MAX_ENERGY = 3.0  # Eq. 8's value for a dangerous action: above any safe energy (at most 1 + 2)
 

@@ -105,7 +105,7 @@ def make_epsilon_greedy(
         end: final epsilon.
         decay_steps: ramp length in steps.
         random_action_fn: key -> a uniformly random action, shaped like the greedy one (e.g.
-            ``mjxwalk.env.actions.random_code``, or ``randint`` over the 6 high-level ids).
+            ``mjxwalk.actions.random_code``, or ``randint`` over the 6 high-level ids).
 
     Returns:
         ``explore(key, greedy_action, step, env_state=None) -> (action, explored)``.

@@ -9,7 +9,7 @@ the 15 walking joints and each of its three choices c (keep, increase, decrease)
 
 Since each joint's utility depends on its own choice alone, the argmax over all 3 ** 15 actions
 is the per-joint argmax, exactly, and costs one pass. The action code and its meaning are the
-paper's (``mjxwalk.env.actions``); only how the value of an action is computed differs.
+paper's (``mjxwalk.actions``); only how the value of an action is computed differs.
 
 The module keeps the paper network's call signature, ``apply(params, obs, action_values)`` ->
 Q of shape (), so the trainer's TD loss treats both alike.
@@ -24,9 +24,9 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from mjxwalk import actions
 from mjxwalk.agent.network import activation_fn
 from mjxwalk.agent.select import CHOICES
-from mjxwalk.env import actions
 
 
 def choice_index(action_values: jax.Array) -> jax.Array:

@@ -21,8 +21,8 @@ import chex
 import jax
 import jax.numpy as jnp
 
+from mjxwalk import actions
 from mjxwalk.agent.network import QNetwork
-from mjxwalk.env import actions
 
 #: The three choices per joint in the order they are scored, so ties go to keep, then increase,
 #: then decrease: the smaller change wins a tie, and keep is the construction's starting point.

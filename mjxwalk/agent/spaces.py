@@ -1,9 +1,9 @@
 """The action spaces the trainer acts and learns in: what it needs to know of a phase's actions.
 
-``LOW_LEVEL_ACTIONS``: the 3 ** 15 per-joint codes of ``mjxwalk.env.actions`` (Sec. 3.6.1), chosen
+``LOW_LEVEL_ACTIONS``: the 3 ** 15 per-joint codes of ``mjxwalk.actions`` (Sec. 3.6.1), chosen
 by the greedy per-joint builder (Sec. 3.6.3); ``FACTORISED_ACTIONS``: the same codes scored by a
 factorised network, whose per-joint argmax is exact (beyond the paper). ``STEP_ACTIONS``: the six
-whole-step ids of ``mjxwalk.env.macro`` (Sec. 3.4.1), scored exactly. ``for_phase`` picks a
+whole-step ids of ``mjxwalk.macro`` (Sec. 3.4.1), scored exactly. ``for_phase`` picks a
 config's.
 """
 
@@ -16,8 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjxwalk import actions, macro
 from mjxwalk.agent import factorised, select
-from mjxwalk.env import actions, macro
 
 
 @dataclasses.dataclass(frozen=True)

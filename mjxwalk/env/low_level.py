@@ -34,10 +34,10 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
+from mjxwalk import actions, sim
 from mjxwalk import config as config_lib
-from mjxwalk import sim
 from mjxwalk.config import Config
-from mjxwalk.env import actions, base, episode, observe, reward
+from mjxwalk.env import base, episode, observe, reward
 from mjxwalk.env.scene import Scene
 
 #: ``fold_in``'s data for the key of a goal drawn mid-episode (``env.on_goal: next``).
@@ -258,7 +258,7 @@ class LowLevelEnv:
     def step(
         self, state: EnvState, action: jax.Array, attempted_dangerous: jax.Array | None = None
     ) -> EnvState:
-        """One command period under ``action`` (a uint32 code, see ``mjxwalk.env.actions``).
+        """One command period under ``action`` (a uint32 code, see ``mjxwalk.actions``).
 
         ``attempted_dangerous``: whether the action the selector first wanted was dangerous (with
         the safeguard on, ``action`` is then its safe replacement); None judges ``action``.

@@ -17,8 +17,9 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
+from mjxwalk import actions
 from mjxwalk.atlas import NUM_FOOT_CORNERS, Atlas
-from mjxwalk.env import actions, geometry
+from mjxwalk.env import geometry
 
 #: Sole corners in both feet (the support polygon has at most this many vertices).
 NUM_CORNERS = 2 * NUM_FOOT_CORNERS

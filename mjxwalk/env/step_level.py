@@ -2,7 +2,7 @@
 
 ``StepLevelEnv(cfg).reset(key)`` and ``.step(state, action)`` are pure and unbatched, like the
 low-level env's, so the same trainer ``vmap``s and scans them. An action is an int32 id of
-``mjxwalk.env.macro`` (0/1 step forward with the left/right leg, 2/3 bring the back left/right foot
+``mjxwalk.macro`` (0/1 step forward with the left/right leg, 2/3 bring the back left/right foot
 beside the other, 4/5 turn left/right by about 10 degrees). The step generator executes it to
 completion inside ``step`` (``stepgen.rollout_action``, with its balance feedback at every physics
 step): the env is synchronous, as in Sec. 3.4. Every action takes the same number of physics steps
@@ -33,8 +33,9 @@ from flax import struct
 from mujoco import mjx
 
 from mjxwalk import config as config_lib
+from mjxwalk import macro
 from mjxwalk.config import Config, gait_params
-from mjxwalk.env import base, episode, macro, observe, reward, step_reward, stepgen
+from mjxwalk.env import base, episode, observe, reward, step_reward, stepgen
 from mjxwalk.env.scene import Scene
 
 #: The metrics every step reports (besides the counters), for the trainer's sums.

@@ -29,7 +29,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjxwalk.env import actions
+from mjxwalk import actions
 
 
 class Conversion(NamedTuple):

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from mjxwalk.env import actions
+from mjxwalk import actions
 
 PER = ("episode", "step")
 

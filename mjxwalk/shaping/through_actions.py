@@ -24,8 +24,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from mjxwalk import macro
 from mjxwalk.config import gait_params
-from mjxwalk.env import macro, stepgen
+from mjxwalk.env import stepgen
 from mjxwalk.env.low_level import LowLevelEnv
 from mjxwalk.env.step_level import generator_bodies
 from mjxwalk.shaping import convert, tracking

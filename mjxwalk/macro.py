@@ -24,6 +24,9 @@ actions without simulating them:
 - ``predict``: the displacement model of the annealing explorer (Sec. 3.4.3): a stepping action
   moves the pelvis half a step length forward, a turn turns it by the turn angle in place.
 - ``one_hot_history``: the last three actions, one-hot, as the state holds them (Sec. 3.4.2).
+
+The step-level env, the agent (its action space and the annealing explorer) and shaping all read
+these, so the module stands below all three and imports nothing of mjxwalk.
 """
 
 from __future__ import annotations

@@ -12,6 +12,10 @@ bky, bkx):
 
 Bits 30 and 31 are unused and ignored by ``decode``. The network sees the decoded values
 {0, +1, -1} (keep, increase, decrease).
+
+The code is shared knowledge, not an env's: the low-level env decodes it into servo targets, the
+agent builds and scores codes, shaping converts demonstrations into them. So it stands beside
+``atlas.py``, below all three.
 """
 
 from __future__ import annotations
