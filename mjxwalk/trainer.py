@@ -34,10 +34,11 @@ from jax.sharding import PartitionSpec as P
 from mjxwalk import actions, chunk_metrics, parallel
 from mjxwalk.agent import anneal, explore, factorised, loss, nstep, replay, spaces
 from mjxwalk.agent.network import QNetwork
-from mjxwalk.config import Config, derive, gait_params
+from mjxwalk.config import Config, derive
 from mjxwalk.env import observe
 from mjxwalk.env.base import Env, TransitionCore
 from mjxwalk.env.registry import make_env
+from mjxwalk.env.step_level import gait_params
 
 
 @struct.dataclass

@@ -1,4 +1,5 @@
-"""The derived plan (``mjxwalk.config.derive``): every number a run derives, from one place."""
+"""The derived plans: the run's (``mjxwalk.config.derive``) and each Atlas env's own timing
+(``AtlasEnv.env_plan``, read from the config without building a model)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ import pytest
 
 from mjxwalk import config as config_lib
 from mjxwalk.env import stepgen
+from mjxwalk.env.low_level import LowLevelEnv
+from mjxwalk.env.step_level import StepLevelEnv, gait_params
 
 from .conftest import REPO, TINY_CONFIG
 
@@ -17,15 +20,15 @@ TINY_HIGH = REPO / "tests" / "data" / "tiny_high.yaml"
 def test_the_tiny_run_plan(tiny_config):
     plan = config_lib.derive(tiny_config, "cpu", 1)
     assert (plan.num_envs, plan.devices, plan.replay_groups) == (4, 1, 4)
-    env = plan.env
+    env = LowLevelEnv.env_plan(tiny_config)
     assert (env.dt, env.substeps, env.period, env.max_steps) == (0.005, 100, 0.5, 1200)
     assert (env.reward_scale, env.reward_span) == (0.25, 150.0)
 
 
 def test_the_step_levels_take_one_whole_action_per_env_step():
     cfg = config_lib.load(TINY_HIGH)
-    env = config_lib.derive(cfg, "cpu").env
-    gait = config_lib.gait_params(cfg)
+    env = StepLevelEnv.env_plan(cfg)
+    gait = gait_params(cfg)
     assert env.substeps == stepgen.action_steps(gait, 0.005) == 1280
     assert env.period == pytest.approx(6.4) and env.max_steps == cfg.steps.max_actions == 3
     assert (env.reward_scale, env.reward_span) == (0.25, 1.0)
@@ -49,8 +52,8 @@ def test_the_command_period_must_be_whole_physics_steps_when_the_config_loads():
     assert config_lib.load(TINY_CONFIG, ["env.control_hz=100"]).env.control_hz == 100.0
 
 
-def test_the_scene_timestep_is_the_models_and_the_env_plans_as_derive_does(low_env, mj_model):
+def test_the_scene_timestep_is_the_models_and_the_env_plans_without_a_model(low_env, mj_model):
     assert config_lib.scene_timestep() == mj_model.opt.timestep
     env = low_env.env
-    assert env.plan == config_lib.derive(env.config, "cpu").env
+    assert env.plan == LowLevelEnv.env_plan(env.config)
     assert (env.substeps, env.period, env.max_steps) == (100, 0.5, 1200)

@@ -4,8 +4,8 @@ the plan every derived number comes from.
 - ``schema``: the sections (``Config`` and its parts), each key with its default and checks;
 - ``loading``: ``load`` / ``from_dict`` (YAML and ``--set`` overrides, type checks, validation)
   and ``to_dict``;
-- ``plan``: ``derive(cfg, backend, devices)`` -> ``Plan`` (envs, devices, replay groups, and the
-  env's ``EnvPlan``: substeps, period, max steps, reward scale).
+- ``plan``: ``derive(cfg, backend, devices)`` -> ``Plan`` (envs, devices, replay groups; an env's
+  own timing is its own, ``mjxwalk.env.atlas_env.EnvPlan``).
 
 An unknown key, a value of the wrong type or a value out of range raises ``ConfigError`` with a
 one-line message naming the key, which the CLIs print without a traceback.
@@ -14,12 +14,9 @@ one-line message naming the key, which the CLIs print without a traceback.
 from mjxwalk.config.loading import DuplicateKeyError, from_dict, load, parse_yaml, to_dict
 from mjxwalk.config.plan import (
     AUTO_NUM_ENVS,
-    EnvPlan,
     Plan,
     check_divisible,
     derive,
-    env_plan,
-    gait_params,
     replay_groups,
     resolve,
 )
@@ -42,6 +39,7 @@ from mjxwalk.config.schema import (
     StepsConfig,
     TrainConfig,
     scene_timestep,
+    whole_steps,
 )
 from mjxwalk.errors import ConfigError
 
@@ -60,7 +58,6 @@ __all__ = [
     "ConfigError",
     "DuplicateKeyError",
     "EnvConfig",
-    "EnvPlan",
     "GaitConfig",
     "Plan",
     "RewardConfig",
@@ -70,13 +67,12 @@ __all__ = [
     "TrainConfig",
     "check_divisible",
     "derive",
-    "env_plan",
     "from_dict",
-    "gait_params",
     "load",
     "parse_yaml",
     "replay_groups",
     "resolve",
     "scene_timestep",
     "to_dict",
+    "whole_steps",
 ]

@@ -27,6 +27,8 @@ the finished episode reached; otherwise the two are equal.
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -35,10 +37,9 @@ from flax import struct
 from mujoco import mjx
 
 from mjxwalk import actions, sim
-from mjxwalk import config as config_lib
-from mjxwalk.config import Config
+from mjxwalk.config import Config, whole_steps
 from mjxwalk.env import base, episode, observe, reward
-from mjxwalk.env.scene import Scene
+from mjxwalk.env.atlas_env import AtlasEnv
 
 #: ``fold_in``'s data for the key of a goal drawn mid-episode (``env.on_goal: next``).
 NEXT_GOAL_STREAM = 1
@@ -57,7 +58,7 @@ class EnvState(base.TransitionCore):
     weight_shifted: jax.Array  # () bool: the milestone of ``EpisodeInfo.weight_shifted`` so far
 
 
-class LowLevelEnv:
+class LowLevelEnv(AtlasEnv):
     """The low-level Atlas environment for one config (pure ``reset`` and ``step``)."""
 
     def __init__(
@@ -66,20 +67,22 @@ class LowLevelEnv:
         mj_model: mujoco.MjModel | None = None,
         mjx_model: mjx.Model | None = None,
     ):
-        self.config = config
         # the models, tables, sensors, start and measurement the high and mixed levels share
-        self.scene = scene = Scene(config, mj_model, mjx_model)
-        self.mj_model, self.mjx_model = scene.mj_model, scene.mjx_model
-        self.atlas, self.sensors, self.tables = scene.atlas, scene.sensors, scene.tables
-        self.plan = plan = config_lib.env_plan(config, scene.dt)
-        self.dt, self.substeps, self.period = plan.dt, plan.substeps, plan.period
-        self.max_steps = plan.max_steps
+        super().__init__(config, mj_model, mjx_model)
+        self.sensors, self.tables = self.scene.sensors, self.scene.tables
         self.reward_metrics = (
             *(f"reward/{k}" for k in reward.term_names(config.reward)),
             "reward/fall",
         )
 
-    observation_size = base.cached_observation_size
+    @staticmethod
+    def timing(config: Config, dt: float) -> tuple[int, int, float]:
+        """One env step is one command period (``1 / env.control_hz``, a whole number of physics
+        steps), an episode lasts ``env.episode_seconds``, and the reward spans
+        ``reward.max_total``."""
+        substeps = whole_steps("config.env", 1.0 / config.env.control_hz, dt)
+        max_steps = math.ceil(config.env.episode_seconds / (substeps * dt) - 1e-9)
+        return substeps, max_steps, config.reward.max_total
 
     # --- pieces -------------------------------------------------------------------------------
 

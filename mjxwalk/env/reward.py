@@ -188,7 +188,7 @@ def total(terms: dict[str, jax.Array], fallen: jax.Array, cfg: RewardConfig) -> 
 
 def scaled(unscaled: jax.Array, scale: float, span: float) -> jax.Array:
     """The reward the learner sees: ``unscaled`` in [-span, span] mapped onto [-scale, scale]
-    (``config.EnvPlan``'s ``reward_scale`` and ``reward_span``)."""
+    (``atlas_env.EnvPlan``'s ``reward_scale`` and ``reward_span``)."""
     # Multiplying before dividing keeps the extremes exact: 150 * 0.25 / 150 is 0.25 in float32.
     return unscaled * scale / span
 

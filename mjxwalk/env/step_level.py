@@ -32,11 +32,10 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from mjxwalk import config as config_lib
 from mjxwalk import macro
-from mjxwalk.config import Config, gait_params
+from mjxwalk.config import Config
 from mjxwalk.env import base, episode, observe, reward, step_reward, stepgen
-from mjxwalk.env.scene import Scene
+from mjxwalk.env.atlas_env import AtlasEnv
 
 #: The metrics every step reports (besides the counters), for the trainer's sums.
 REWARD_METRICS = ("reward/tiered", "reward/angle_tier", "reward/fall")
@@ -57,6 +56,23 @@ def mixed_level_layout() -> tuple[tuple[str, int], ...]:
     """The mixed-level state vector: the low level's, with the macro-action history."""
     low = observe.low_level_layout(0)[:-1]  # drop the (empty) low-level history
     return (*low, ("action_history", macro.HISTORY * macro.NUM_ACTIONS))
+
+
+def gait_params(cfg: Config) -> stepgen.GaitParams:
+    """The step generator's gait from the config's ``gait`` section."""
+    g = cfg.gait
+    return stepgen.GaitParams(
+        step_length=g.step_length,
+        step_height=g.step_height,
+        stance_width=g.stance_width,
+        turn_angle=math.radians(g.turn_deg),
+        turn_creep=math.radians(g.turn_creep_deg),
+        shift=g.shift,
+        lift=g.lift,
+        swing=g.swing,
+        place=g.place,
+        shift_back=g.shift_back,
+    )
 
 
 def generator_bodies(atlas) -> tuple[int, int, int, int]:
@@ -81,7 +97,7 @@ class StepEnvState(base.TransitionCore):
     history: jax.Array  # (3,) int32 last action ids, newest first; macro.NO_ACTION before any
 
 
-class StepLevelEnv:
+class StepLevelEnv(AtlasEnv):
     """The high- or mixed-level Atlas environment of one config (pure ``reset`` and ``step``)."""
 
     def __init__(
@@ -92,24 +108,21 @@ class StepLevelEnv:
     ):
         if config.phase not in ("high_level", "mixed_level"):
             raise ValueError(f"StepLevelEnv is for the high and mixed levels, not {config.phase}")
-        self.config = config
         # the models, sensors, start and goals of the low level; the step generator moves the
         # robot in place of its command generator
-        self.scene = scene = Scene(config, mj_model, mjx_model)
-        self.mj_model, self.mjx_model, self.atlas = scene.mj_model, scene.mjx_model, scene.atlas
+        super().__init__(config, mj_model, mjx_model)
         self.gait = gait_params(config)
         self.gains = stepgen.BalanceGains()
-        # one env step is one whole action: stepgen.action_steps physics steps of the gait
-        self.plan = plan = config_lib.env_plan(config, scene.dt)
-        self.dt, self.substeps, self.period = plan.dt, plan.substeps, plan.period
-        self.max_steps = plan.max_steps
-        a = self.atlas
-        self.bodies = generator_bodies(a)
+        self.bodies = generator_bodies(self.atlas)
         self.layout = high_level_layout() if config.phase == "high_level" else mixed_level_layout()
         self.slices = observe.slices_of(self.layout)
         self.reward_metrics = REWARD_METRICS
 
-    observation_size = base.cached_observation_size
+    @staticmethod
+    def timing(config: Config, dt: float) -> tuple[int, int, float]:
+        """One env step is one whole action (``stepgen.action_steps`` physics steps of the gait),
+        an episode lasts ``steps.max_actions`` of them, and the tiered reward spans 1."""
+        return stepgen.action_steps(gait_params(config), dt), config.steps.max_actions, 1.0
 
     # --- the state vector -----------------------------------------------------------------
 

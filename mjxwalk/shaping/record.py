@@ -20,10 +20,9 @@ import jax
 import jax.numpy as jnp
 
 from mjxwalk import macro
-from mjxwalk.config import gait_params
 from mjxwalk.env import stepgen
 from mjxwalk.env.low_level import LowLevelEnv
-from mjxwalk.env.step_level import generator_bodies
+from mjxwalk.env.step_level import gait_params, generator_bodies
 
 
 class Recording(NamedTuple):

@@ -25,10 +25,9 @@ import jax
 import jax.numpy as jnp
 
 from mjxwalk import macro
-from mjxwalk.config import gait_params
 from mjxwalk.env import stepgen
 from mjxwalk.env.low_level import LowLevelEnv
-from mjxwalk.env.step_level import generator_bodies
+from mjxwalk.env.step_level import gait_params, generator_bodies
 from mjxwalk.shaping import convert, tracking
 from mjxwalk.shaping.record import toward_goal
 
