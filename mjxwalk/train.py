@@ -150,10 +150,9 @@ def main(argv=None, make_env=None) -> int:
     # before anything touches a device: a multi-host run must join first
     parallel.initialize_distributed(args.coordinator, args.num_processes, args.process_id)
     # imported only now: its modules make device arrays, and --help needs none of it
-    from mjxwalk import host_loop
-    from mjxwalk.env import registry
+    from mjxwalk import host_loop, phases
 
-    build = make_env or registry.make_env
+    build = make_env or phases.make_env
     envs = {}
 
     def shared_env(cfg):

@@ -31,14 +31,11 @@ from flax import struct
 from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from mjxwalk import actions, chunk_metrics, parallel
-from mjxwalk.agent import anneal, explore, factorised, loss, nstep, replay, spaces
+from mjxwalk import chunk_metrics, parallel, phases
+from mjxwalk.agent import factorised, loss, nstep, replay
 from mjxwalk.agent.network import QNetwork
 from mjxwalk.config import Config, derive
-from mjxwalk.env import observe
 from mjxwalk.env.base import Env, TransitionCore
-from mjxwalk.env.registry import make_env
-from mjxwalk.env.step_level import gait_params
 
 
 @struct.dataclass
@@ -150,38 +147,26 @@ class Trainer:
         # the batch must split over the mesh's devices; one device without a mesh
         self.plan = derive(cfg, jax.default_backend(), 1 if mesh is None else mesh.size)
         self.groups = self.plan.replay_groups
-        self.env = env if env is not None else make_env(cfg)
-        low = cfg.phase == "low_level"
+        self.env = env if env is not None else phases.make_env(cfg)
+        phase = phases.of(cfg)
         a = cfg.agent
-        self.space = spaces.for_phase(cfg.phase, a.value)
+        self.space = phase.spaces[a.value]
         self.num_envs = self.plan.num_envs
         kind = factorised.FactorisedQNetwork if a.value == "factorised" else QNetwork
         self.network = kind(
             hidden=tuple(a.hidden), activation=a.activation, layer_norm=a.layer_norm
         )
         self.obs_scale = jnp.asarray(self.env.observation_scale())
+        self.obs_clip = self.env.observation_clip
         self.metric_names = tuple(self.env.reward_metrics)
         self.safe_mode = cfg.steps.safe_mode
         self.optimizer = self._optimizer()
-        t, st = cfg.train, cfg.steps
-        if st.explorer == "annealing" and not low:
-            gait = gait_params(cfg)
-            self.explorer = anneal.make_annealing(
-                st.anneal_iterations,
-                st.anneal_temperature_start,
-                st.anneal_temperature_end,
-                st.anneal_decay_updates,
-                gait.step_length,
-                gait.turn_angle,
-            )
-        else:
-            self.explorer = explore.make_epsilon_greedy(
-                t.epsilon_start, t.epsilon_end, t.epsilon_decay_updates, self.space.random
-            )
+        self.explorer = phase.explorer(cfg, self.space)
         # mjxwalk.shaping.explorer.Shaping, or None: overrides the explorer's action when it fires
         self.shaping = shaping
-        if shaping is not None and not low:
-            raise ValueError("shaping is for the low level only")
+        if shaping is not None and not phase.shaping:
+            raise ValueError(f"phase {cfg.phase} takes no shaping (the low level does)")
+        t = cfg.train
         self.updates_per_chunk_max = t.iterations_per_chunk * (
             self.num_envs if t.mode == "paper" else t.updates_per_iteration
         )
@@ -340,8 +325,9 @@ class Trainer:
         )
 
     def network_input(self, obs: jax.Array) -> jax.Array:
-        """The raw state, scaled to O(1) and clipped (``observe.low_level_scale``)."""
-        return jnp.clip(obs * self.obs_scale, -observe.OBS_CLIP, observe.OBS_CLIP)
+        """The raw state, scaled to O(1) and clipped: the env's ``observation_scale`` and
+        ``observation_clip``."""
+        return jnp.clip(obs * self.obs_scale, -self.obs_clip, self.obs_clip)
 
     def greedy(self, params, obs: jax.Array, key: jax.Array, allowed: jax.Array | None = None):
         """The greedy action and its Q for a batch of raw observations (one key each); with a
@@ -382,7 +368,7 @@ class Trainer:
             )
             action = jnp.where(shaped, demo_action, action)
             explored = explored | shaped
-            agree = actions.fields(greedy) == actions.fields(demo)
+            agree = self.shaping.agreement(greedy, demo)
             match = shaped & jnp.all(agree, axis=-1)
             joint_match = jnp.where(shaped, jnp.mean(agree, axis=-1, dtype=jnp.float32), 0.0)
         attempted = jax.vmap(self.env.dangerous)(env_state, action)

@@ -15,8 +15,8 @@ import pytest
 
 import mjxwalk.env
 from mjxwalk import config as config_lib
-from mjxwalk.agent import spaces
-from mjxwalk.env import base, registry
+from mjxwalk import phases
+from mjxwalk.env import base
 
 from .conftest import REPO, TINY_CONFIG
 from .testing_envs import PointEnv
@@ -36,8 +36,8 @@ def test_every_env_class_in_the_package_is_registered_for_a_phase():
             defined_here = cls.__module__ == module.name and cls is not base.Env
             if defined_here and hasattr(cls, "reset") and hasattr(cls, "step"):
                 found.add(cls)
-    assert found == set(registry.ENVS.values())
-    assert set(registry.ENVS) == set(config_lib.PHASES)
+    assert found == {phase.env for phase in phases.PHASES.values()}
+    assert set(phases.PHASES) == set(config_lib.PHASES)
 
 
 @pytest.fixture(scope="module", params=[*CONFIGS, "point"])
@@ -47,7 +47,7 @@ def env_and_config(request, mj_model, mjx_model):
         return PointEnv(cfg), cfg
     path, overrides = CONFIGS[request.param]
     cfg = config_lib.load(path, overrides)
-    return registry.make_env(cfg, mj_model, mjx_model), cfg
+    return phases.make_env(cfg, mj_model, mjx_model), cfg
 
 
 def test_the_env_satisfies_the_interface(env_and_config):
@@ -55,6 +55,7 @@ def test_the_env_satisfies_the_interface(env_and_config):
     assert isinstance(env, base.Env)
     assert isinstance(env.substeps, int) and env.substeps >= 1
     assert env.period > 0 and isinstance(env.max_steps, int) and env.max_steps >= 1
+    assert isinstance(env.observation_clip, float) and env.observation_clip > 0
     n = env.observation_size
     assert isinstance(n, int)
     scale = env.observation_scale()
@@ -62,7 +63,7 @@ def test_the_env_satisfies_the_interface(env_and_config):
 
     key = jax.random.PRNGKey(0)
     start = jax.eval_shape(env.reset, key)
-    action = jnp.zeros((), spaces.for_phase(cfg.phase).dtype)
+    action = jnp.zeros((), phases.action_space(cfg).dtype)
     after = jax.eval_shape(env.step, start, action)
     with pytest.raises(ValueError, match="must divide"):
         env.step_traced(start, action, env.substeps + 1)

@@ -37,6 +37,7 @@ class PointEnv:
     """See the module docstring; ``cfg`` supplies ``steps.max_actions``."""
 
     reward_metrics = ("reward/progress", "reward/fall")
+    observation_clip = 5.0
     substeps = 1
     period = 1.0
     observation_size = base.cached_observation_size

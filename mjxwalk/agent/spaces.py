@@ -3,8 +3,8 @@
 ``LOW_LEVEL_ACTIONS``: the 3 ** 15 per-joint codes of ``mjxwalk.actions`` (Sec. 3.6.1), chosen
 by the greedy per-joint builder (Sec. 3.6.3); ``FACTORISED_ACTIONS``: the same codes scored by a
 factorised network, whose per-joint argmax is exact (beyond the paper). ``STEP_ACTIONS``: the six
-whole-step ids of ``mjxwalk.macro`` (Sec. 3.4.1), scored exactly. ``for_phase`` picks a
-config's.
+whole-step ids of ``mjxwalk.macro`` (Sec. 3.4.1), scored exactly. Which phase acts in which is
+the phase registry's (``mjxwalk.phases``).
 """
 
 from __future__ import annotations
@@ -72,15 +72,3 @@ STEP_ACTIONS = ActionSpace(
     index=lambda a: jnp.asarray(a, jnp.int32),
     dtype=jnp.int32,
 )
-
-#: Each phase's action space (``config.PHASES``).
-BY_PHASE = {
-    "low_level": LOW_LEVEL_ACTIONS,
-    "high_level": STEP_ACTIONS,
-    "mixed_level": STEP_ACTIONS,
-}
-
-
-def for_phase(phase: str, value: str = "greedy") -> ActionSpace:
-    """The action space of a config's ``phase`` and ``agent.value``."""
-    return FACTORISED_ACTIONS if value == "factorised" else BY_PHASE[phase]

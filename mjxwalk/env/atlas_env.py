@@ -17,7 +17,7 @@ import mujoco
 from mujoco import mjx
 
 from mjxwalk.config import Config, scene_timestep
-from mjxwalk.env import base
+from mjxwalk.env import base, observe
 from mjxwalk.env.scene import Scene
 
 
@@ -39,6 +39,9 @@ class EnvPlan:
 class AtlasEnv:
     """The scene and the plan of an Atlas env; a subclass gives its ``timing``."""
 
+    #: The scaled state is clipped to this magnitude before it reaches the network
+    #: (``observe.OBS_CLIP``: says why).
+    observation_clip = observe.OBS_CLIP
     observation_size = base.cached_observation_size
 
     def __init__(

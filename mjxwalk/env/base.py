@@ -12,7 +12,7 @@ action history). ``first`` builds an episode's first state, ``finish`` a step's 
 included), so no env spells the core out field by field.
 
 A new env: a state class deriving from ``TransitionCore``; ``reset`` ending in ``first`` and
-``step`` in ``finish``; the ``Env`` members; its phase in ``mjxwalk.env.registry``; and a line in
+``step`` in ``finish``; the ``Env`` members; its phase in ``mjxwalk.phases``; and a line in
 ``tests/test_env_interface.py``'s list.
 """
 
@@ -203,6 +203,7 @@ class Env(Protocol):
     period: float  # simulated seconds per env step
     max_steps: int  # env steps per episode (the time limit)
     reward_metrics: tuple[str, ...]  # the metrics the trainer averages: reward/<term>, ...
+    observation_clip: float  # the network sees the scaled state clipped to +-this
 
     @property
     def observation_size(self) -> int:

@@ -81,6 +81,11 @@ class Shaping:
         random = jax.random.randint(value_key, (actions.NUM_JOINTS,), -1, 2)
         return actions.encode(jnp.where(redraw, random, actions.decode(code)))
 
+    @staticmethod
+    def agreement(action: jax.Array, demo: jax.Array) -> jax.Array:
+        """bool (..., 15): which joints' choices ``action`` shares with the demonstration's."""
+        return actions.fields(action) == actions.fields(demo)
+
     def __call__(self, key: jax.Array, env_state) -> tuple[jax.Array, jax.Array, jax.Array]:
         """``(action, shaped, demo)`` for one env: the (mutated) demonstration action, whether
         to use it instead of the explorer's, and the unmutated demonstration action."""
