@@ -35,7 +35,7 @@ from mjxwalk.metrics_log import TensorBoardWriter, read_jsonl
 from .conftest import REPO
 from .kill_worker import PHASES
 from .tb_events import file_scalars
-from .testing_envs import PointEnv
+from .testing_envs import PointEnv, toy_config
 
 NOW = datetime.datetime(2026, 1, 2, 3, 4, 5)
 STAMP = "20260102-030405"
@@ -255,27 +255,9 @@ def test_tensorboard_flush_puts_every_event_on_disk(tmp_path):
 
 # --- kill -9 and resume ------------------------------------------------------------------------
 
-TOY = {
-    "phase": "high_level",
-    "seed": 0,
-    "env": {"num_envs": 8},
-    "agent": {"hidden": [16, 16], "learning_rate": 0.05, "acting_refresh": 2},
-    "train": {
-        "total_updates": 160,  # 40 chunks of 4 updates
-        "iterations_per_chunk": 2,
-        "updates_per_iteration": 2,
-        "minibatch": 16,
-        "replay_capacity": 64,
-        "min_replay": 8,
-        # every other chunk: a kill between two saves leaves rows of two chunks to cut
-        "checkpoint_every": 2,
-        "keep_checkpoints": 2,
-        "episodes_per_chunk": 8,
-        "epsilon_start": 0.5,
-        "epsilon_end": 0.5,
-    },
-    "steps": {"max_actions": 3},
-}
+#: 40 chunks of 4 updates, saved every other chunk: a kill between two saves leaves rows of two
+#: chunks to cut.
+TOY = toy_config(train={"total_updates": 160, "checkpoint_every": 2, "keep_checkpoints": 2})
 KILL_SEED = 19
 #: Metrics that measure time, not training: they differ between any two runs.
 TIMING = ("chunk_seconds", "updates_per_s", "env_steps_per_s")

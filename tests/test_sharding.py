@@ -33,28 +33,7 @@ from mjxwalk.checkpoint import Checkpoints, restore_state
 from mjxwalk.metrics_log import read_jsonl
 
 from .conftest import REPO
-from .testing_envs import PointEnv
-
-TOY = {
-    "phase": "high_level",
-    "seed": 0,
-    "env": {"num_envs": 8},
-    "agent": {"hidden": [16, 16], "learning_rate": 0.05, "acting_refresh": 2},
-    "train": {
-        "total_updates": 8,
-        "iterations_per_chunk": 2,
-        "updates_per_iteration": 2,
-        "minibatch": 16,
-        "replay_capacity": 64,
-        "min_replay": 8,
-        "checkpoint_every": 1,
-        "keep_checkpoints": 10,
-        "episodes_per_chunk": 8,
-        "epsilon_start": 0.5,
-        "epsilon_end": 0.5,
-    },
-    "steps": {"max_actions": 3},
-}
+from .testing_envs import PointEnv, toy_config
 
 WORKER = """
 import sys
@@ -108,7 +87,7 @@ def toy_runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("sharding")
     (root / "worker.py").write_text(WORKER)
     config = root / "toy.yaml"
-    config.write_text(yaml.safe_dump(TOY))
+    config.write_text(yaml.safe_dump(toy_config()))
     new = ("--config", str(config), "--run-dir")
     out = {"root": root, "config": config}
     out["a4"] = _run(root, 4, *new, str(root / "a4"))
@@ -230,10 +209,7 @@ def test_evaluation_loads_a_four_device_checkpoint(toy_runs):
     ],
 )
 def test_a_batch_that_does_not_split_is_a_one_line_config_error(overrides, message):
-    raw = {k: dict(v) if isinstance(v, dict) else v for k, v in TOY.items()}
-    for section, values in overrides.items():
-        raw[section] = {**raw[section], **values}
-    cfg = config_lib.from_dict(raw)
+    cfg = config_lib.from_dict(toy_config(**overrides))
     with pytest.raises(config_lib.ConfigError) as err:
         parallel.check_divisible(cfg, 4)
     assert str(err.value) == message and "\n" not in message
@@ -242,7 +218,7 @@ def test_a_batch_that_does_not_split_is_a_one_line_config_error(overrides, messa
 def test_the_cli_refuses_a_batch_that_does_not_split_before_writing(tmp_path):
     (tmp_path / "worker.py").write_text(WORKER)
     config = tmp_path / "toy.yaml"
-    config.write_text(yaml.safe_dump(TOY))
+    config.write_text(yaml.safe_dump(toy_config()))
     run = tmp_path / "run"
     result = _finish(
         _start(
@@ -263,7 +239,7 @@ def test_replay_groups_auto_and_sample_mapping():
 
     from mjxwalk.agent import replay
 
-    cfg = config_lib.from_dict(TOY)
+    cfg = config_lib.from_dict(toy_config())
     assert parallel.replay_groups(cfg) == 8
     example = {"x": jnp.zeros((), jnp.int32)}
     rb = replay.init_grouped(example, capacity=12, groups=3)

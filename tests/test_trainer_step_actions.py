@@ -7,33 +7,26 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjxwalk import chunk_metrics
 from mjxwalk import config as config_lib
 from mjxwalk import trainer as trainer_lib
 
-from .testing_envs import PointEnv
-
-TOY = {
-    "phase": "high_level",
-    "seed": 0,
-    "env": {"num_envs": 64},
-    "agent": {"hidden": [16, 16], "learning_rate": 0.01, "acting_refresh": 1},
-    "train": {
-        "total_updates": 8,
-        "iterations_per_chunk": 4,
-        "updates_per_iteration": 2,
-        "minibatch": 16,
-        "replay_capacity": 256,
-        "min_replay": 8,
-        "epsilon_start": 1.0,
-        "epsilon_end": 1.0,
-        "episodes_per_chunk": 8,
-    },
-    "steps": {"max_actions": 5},
-}
+from .testing_envs import PointEnv, toy_config
 
 
 def _trainer(**steps):
-    raw = {**TOY, "steps": {**TOY["steps"], **steps}}
+    """A trainer of 64 always-exploring envs, 4 iterations a chunk, with ``steps`` overridden."""
+    raw = toy_config(
+        env={"num_envs": 64},
+        agent={"learning_rate": 0.01, "acting_refresh": 1},
+        train={
+            "iterations_per_chunk": 4,
+            "replay_capacity": 256,
+            "epsilon_start": 1.0,
+            "epsilon_end": 1.0,
+        },
+        steps={"max_actions": 5, **steps},
+    )
     cfg = config_lib.from_dict(raw)
     return trainer_lib.make_train(cfg, PointEnv(cfg))
 
@@ -86,11 +79,11 @@ def test_a_chunk_trains_with_one_hot_actions_and_counts_dangerous_attempts():
     state = jax.jit(trainer.init)(jax.random.PRNGKey(1))
     assert state.replay.storage.action.dtype == jnp.int32
     state, out = jax.jit(trainer.chunk)(state)
-    metrics = trainer.summarise(out)
+    metrics = chunk_metrics.summarise(out)
     assert int(state.updates) == 8 and metrics["chunk_updates"] == 8
     assert np.isfinite(metrics["loss"]) and np.isfinite(metrics["q_mean"])
     # 64 envs x 4 uniform actions reach every one of the six ids
     assert metrics["action_coverage"] == 1.0
     assert metrics["dangerous_attempts"] > 0
-    rows = trainer.episodes(out)
+    rows = chunk_metrics.episodes(out)
     assert rows and all(r["dangerous_attempts"] <= r["actions"] for r in rows)

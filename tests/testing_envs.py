@@ -8,6 +8,9 @@ repeats the previous one among the last two headings counts as dangerous, so the
 plumbing has something to count. Finished episodes reset in place, as the real envs do, through
 ``mjxwalk.env.base``'s ``first`` and ``finish``; it has no physics, so one step is one "sub-step"
 and its trace is the point's position.
+
+``toy_config(**sections)`` is the raw config the toy runs train with (``phase: high_level``, a
+small batch, network and replay memory): each keyword names a section whose keys it overrides.
 """
 
 from __future__ import annotations
@@ -19,6 +22,38 @@ from flax import struct
 
 from mjxwalk.config import Config
 from mjxwalk.env import base, episode
+
+#: The toy runs' config; ``toy_config`` returns a copy with some keys changed.
+TOY_CONFIG = {
+    "phase": "high_level",
+    "seed": 0,
+    "env": {"num_envs": 8},
+    "agent": {"hidden": [16, 16], "learning_rate": 0.05, "acting_refresh": 2},
+    "train": {
+        "total_updates": 8,
+        "iterations_per_chunk": 2,
+        "updates_per_iteration": 2,
+        "minibatch": 16,
+        "replay_capacity": 64,
+        "min_replay": 8,
+        "checkpoint_every": 1,
+        "keep_checkpoints": 10,
+        "episodes_per_chunk": 8,
+        "epsilon_start": 0.5,
+        "epsilon_end": 0.5,
+    },
+    "steps": {"max_actions": 3},
+}
+
+
+def toy_config(**sections: dict) -> dict:
+    """A copy of ``TOY_CONFIG`` with each named section's keys overridden, e.g.
+    ``toy_config(train={"total_updates": 160})``; a new copy each call, safe to change."""
+    raw = {k: dict(v) if isinstance(v, dict) else v for k, v in TOY_CONFIG.items()}
+    for section, values in sections.items():
+        raw[section] = {**raw[section], **values} if isinstance(values, dict) else values
+    return raw
+
 
 NUM_ACTIONS = 6
 _HEADINGS = np.stack(
