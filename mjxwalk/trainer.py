@@ -542,12 +542,6 @@ class Trainer:
         coverage = jnp.sum(ts.coverage, dtype=jnp.int32) / self.space.num_actions
         return ts, {"sums": sums, "sample": sample, "coverage": coverage}
 
-    # --- host side ----------------------------------------------------------------------------
-
-    # the chunk's metrics, as the host reads them (``mjxwalk.chunk_metrics``)
-    summarise = staticmethod(chunk_metrics.summarise)
-    episodes = staticmethod(chunk_metrics.episodes)
-
 
 def make_train(cfg: Config, env: Env | None = None, mesh=None, shaping=None) -> Trainer:
     """The trainer of a resolved config (``mjxwalk.config.resolve``), sharded over ``mesh``

@@ -40,6 +40,7 @@ import numpy as np
 import pytest
 from flax import struct
 
+from mjxwalk import chunk_metrics
 from mjxwalk import config as config_lib
 from mjxwalk import trainer as trainer_lib
 from mjxwalk.env import low_level
@@ -143,7 +144,7 @@ def three_runs(mj_model, mjx_model):
     runs = {}
     for name, env_state in inputs.items():
         state, out = chunk(start.replace(env=env_state))
-        runs[name] = (jax.device_get(state), trainer.summarise(out))
+        runs[name] = (jax.device_get(state), chunk_metrics.summarise(out))
     assert chunk._cache_size() == 1  # the three runs shared one compiled chunk
     return runs
 
@@ -224,7 +225,7 @@ def test_an_update_that_would_make_a_parameter_non_finite_is_skipped_and_counted
 
     # a chunk: every update skipped, each one counted, the parameters as they were
     state, out = jax.jit(trainer.chunk)(start)
-    m = trainer.summarise(out)
+    m = chunk_metrics.summarise(out)
     updates = cfg.train.iterations_per_chunk * cfg.train.updates_per_iteration
     assert (m["chunk_updates"], m["skipped_updates_chunk"]) == (0, updates)
     assert (int(state.updates), int(state.skipped_updates)) == (0, updates)

@@ -13,8 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjxwalk import chunk_metrics, evaluation
 from mjxwalk import config as config_lib
-from mjxwalk import evaluation
 from mjxwalk.agent import factorised, loss, nstep
 from mjxwalk.agent.select import CHOICES
 from mjxwalk.config import RewardConfig
@@ -403,7 +403,7 @@ def test_walk_config_trains_two_chunks_on_the_cpu(walk_env):
     summaries = []
     for _ in range(2):
         state, out = chunk(state)
-        summaries.append(trainer.summarise(out))
+        summaries.append(chunk_metrics.summarise(out))
     # 4 envs x 4 iterations a chunk, each env's step stored 2 iterations late (3-step returns)
     assert int(state.replay.size) == 4 * (8 - 2)
     # updates start once 8 are stored (chunk 1's last iteration), then every iteration has 2
