@@ -6,7 +6,8 @@
 1. selects an action for every env with the acting parameters (the greedy per-joint builder of
    Sec. 3.6.3 at the low level) and lets the explorer replace some (Sec. 3.6.4);
 2. steps every env (``vmap`` of the env's pure ``step``; the trainer knows an env only by the
-   ``mjxwalk.env.base.Env`` protocol, and a phase's actions by its ``agent.spaces.ActionSpace``);
+   ``mjxwalk.env.base.Env`` protocol, and a phase only by its ``mjxwalk.phases.Phase``: the
+   ``agent.spaces.ActionSpace`` it acts in and its explorer);
 3. adds the valid transitions to the replay memory (``invalid`` ones, from non-finite physics,
    never enter it);
 4. runs ``train.updates_per_iteration`` TD updates on minibatches sampled from it (or, with
