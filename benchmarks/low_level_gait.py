@@ -44,8 +44,8 @@ import mjxwalk  # noqa: E402, F401  (first: it imports mujoco.mjx without the Wa
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from updates_per_second import git_commit  # noqa: E402  (benchmarks/ is the script's folder)
 
+from benchmarks.common import git_commit  # noqa: E402
 from mjxwalk import render, sim  # noqa: E402
 from mjxwalk.errors import UserError  # noqa: E402
 from mjxwalk.evaluation import rollout as rollout_lib  # noqa: E402

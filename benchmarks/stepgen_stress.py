@@ -42,8 +42,8 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from mujoco import mjx  # noqa: E402
-from updates_per_second import git_commit  # noqa: E402  (benchmarks/ is the script's folder)
 
+from benchmarks.common import git_commit  # noqa: E402
 from mjxwalk import config as config_lib  # noqa: E402
 from mjxwalk.env import macro, stepgen  # noqa: E402
 from mjxwalk.env.step_level import StepLevelEnv  # noqa: E402

@@ -42,7 +42,6 @@ import json
 import math
 import platform
 import statistics
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -59,6 +58,7 @@ import jax.numpy as jnp  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from benchmarks.common import git_commit  # noqa: E402
 from mjxwalk import atlas as atlas_lib  # noqa: E402
 from mjxwalk import config as config_lib  # noqa: E402
 from mjxwalk import sim  # noqa: E402
@@ -68,28 +68,6 @@ from mjxwalk.jax_setup import enable_compilation_cache  # noqa: E402
 
 PROG = "updates_per_second"
 DEFAULT_CONFIG = REPO / "configs" / "low_level.yaml"
-
-
-def git_commit() -> str | None:
-    """The short commit of the checkout, with ``+dirty`` when tracked files differ from it."""
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=REPO,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=REPO,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    return commit + ("+dirty" if dirty else "")
 
 
 @dataclasses.dataclass

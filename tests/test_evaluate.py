@@ -212,11 +212,8 @@ def test_gait_benchmark_replays_the_cli_trials(evaluated, runs, tmp_path):
     """benchmarks/low_level_gait.py runs the evaluation's rollout one env step a call, in this
     process, and reads the ends itself: every trial must end as the CLI's did, at the same
     time."""
-    sys.path.insert(0, str(REPO / "benchmarks"))  # the script imports from its own folder
-    try:
-        import low_level_gait
-    finally:
-        sys.path.remove(str(REPO / "benchmarks"))
+    from benchmarks import low_level_gait
+
     out = tmp_path / "gait.json"
     argv = ["--run-dir", str(runs["a"]), "--trials", str(EPISODES), "--max-seconds", "3"]
     assert (

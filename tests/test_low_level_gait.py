@@ -3,21 +3,14 @@ body-frame velocity of a trial and the way a fall leans. No physics: a hand-made
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 import pytest
-
-from tests.conftest import REPO
 
 
 @pytest.fixture(scope="module")
 def gait():
-    sys.path.insert(0, str(REPO / "benchmarks"))  # the script imports from its own folder
-    try:
-        import low_level_gait
-    finally:
-        sys.path.remove(str(REPO / "benchmarks"))
+    from benchmarks import low_level_gait
+
     return low_level_gait
 
 

@@ -10,25 +10,20 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 
 import pytest
 
 from mjxwalk import config as config_lib
 from mjxwalk.env import macro
 from mjxwalk.env.step_level import StepLevelEnv
-from tests.conftest import REPO
 
 SEQUENCES, LENGTH = 2, 2
 
 
 @pytest.fixture(scope="module")
 def stress(tmp_path_factory):
-    sys.path.insert(0, str(REPO / "benchmarks"))  # the script imports from its own folder
-    try:
-        import stepgen_stress
-    finally:
-        sys.path.remove(str(REPO / "benchmarks"))
+    from benchmarks import stepgen_stress
+
     out = tmp_path_factory.mktemp("stress") / "stress.json"
     argv = ["--sequences", str(SEQUENCES), "--length", str(LENGTH), "--json", str(out)]
     argv += ["--variant", "base", "--variant", "start_blend=0"]

@@ -446,13 +446,8 @@ def test_figure14_from_chunk_means(tmp_path):
 
 def _ablation():
     """benchmarks/low_level_ablation.py as a module."""
-    import sys
+    from benchmarks import low_level_ablation
 
-    sys.path.insert(0, str(REPO / "benchmarks"))
-    try:
-        import low_level_ablation
-    finally:
-        sys.path.remove(str(REPO / "benchmarks"))
     return low_level_ablation
 
 

@@ -5,7 +5,7 @@ trainer, tracing and lowering its ``init`` and ``chunk``, and the evaluation's `
 rollout ``advance`` (``mjxwalk.evaluate``'s). No XLA compile: this is the part that threads
 cannot share. Rows after the first of a process reuse whatever the process traced before.
 
-    python benchmarks/trace_time.py --rows 4,8 --json trace.json
+    python benchmarks/studies/trace_time.py --rows 4,8 --json trace.json
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 import mjxwalk  # noqa: E402, F401  (first: it imports mujoco.mjx without the Warp noise)
@@ -25,9 +25,9 @@ import mjxwalk  # noqa: E402, F401  (first: it imports mujoco.mjx without the Wa
 # isort: split
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-import low_level_ablation as ablation  # noqa: E402  (benchmarks/ is the script's folder)
-from updates_per_second import git_commit  # noqa: E402
 
+from benchmarks import low_level_ablation as ablation  # noqa: E402
+from benchmarks.common import git_commit  # noqa: E402
 from mjxwalk import config as config_lib  # noqa: E402
 from mjxwalk import evaluation  # noqa: E402
 from mjxwalk import trainer as trainer_lib  # noqa: E402

@@ -28,20 +28,19 @@ A variant is ``KEEP_TARGET[+COMMAND_BASE]``, e.g. ``measured+target`` for ``--se
 env.keep_target=measured --set env.command_base=target``. (Under all-keep actions
 ``command_base`` changes nothing: it is the base of an increase or decrease only.)
 
-    python benchmarks/keep_target.py                           # hold, measured; 16 envs, 60 s
-    python benchmarks/keep_target.py --variants hold,measured,measured+target --json kt.json
+    python benchmarks/studies/keep_target.py              # hold, measured; 16 envs, 60 s
+    python benchmarks/studies/keep_target.py --variants hold,measured,measured+target --json kt.json
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 import mjxwalk  # noqa: E402, F401  (first: it imports mujoco.mjx without the Warp noise)
@@ -52,6 +51,7 @@ import jax.numpy as jnp  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from benchmarks.common import git_commit  # noqa: E402
 from mjxwalk import atlas as atlas_lib  # noqa: E402
 from mjxwalk import config as config_lib  # noqa: E402
 from mjxwalk.cli import add_override_flag, run_main  # noqa: E402
@@ -62,21 +62,6 @@ PROG = "keep_target"
 DEFAULT_CONFIG = REPO / "configs" / "low_level.yaml"
 #: Episode times (s) at which the timeline reports the mean sag, to show whether it compounds.
 TIMELINE_S = (0.5, 1.0, 2.0, 5.0, 15.0, 30.0, 60.0)
-
-
-def _git_commit() -> str | None:
-    """The short commit of the checkout, with ``+dirty`` when tracked files differ from it."""
-    # A copy of updates_per_second.git_commit: benchmarks/ is not a package, so the scripts share
-    # only what mjxwalk holds.
-    try:
-        run = {"cwd": REPO, "capture_output": True, "text": True, "check": True}
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], **run).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], **run
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    return commit + ("+dirty" if dirty else "")
 
 
 def overrides_for(variant: str) -> list[str]:
@@ -277,7 +262,7 @@ def main(argv=None) -> int:
         "device": f"{device.platform}:{getattr(device, 'device_kind', '')}",
         "jax": jax.__version__,
         "mujoco": mujoco.__version__,
-        "commit": _git_commit(),
+        "commit": git_commit(),
         "config": str(args.config),
         "overrides": args.overrides,
         "num_envs": args.num_envs,

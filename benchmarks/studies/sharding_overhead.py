@@ -14,7 +14,7 @@ Each is compiled apart and warmed up; then the three are timed ``--repeats`` tim
 round-robin, and the median call gives env steps/s. The ratios are sharded / single ring and
 sharded / groups.
 
-    python benchmarks/sharding_overhead.py --batch 4096 --iterations 5 --repeats 5
+    python benchmarks/studies/sharding_overhead.py --batch 4096 --iterations 5 --repeats 5
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 import mjxwalk  # noqa: E402, F401

@@ -8,9 +8,9 @@ the largest torso tilt, each foot's forward and sideways displacement and yaw ch
 action (world frame), the ankle-to-ankle width at its end and the largest servo-target jump
 between physics steps.
 
-    python benchmarks/stepgen_actions.py --noise 0.002
-    python benchmarks/stepgen_actions.py --chains 03,12,45 --noise 0.005
-    python benchmarks/stepgen_actions.py --random 8 --length 6 --noise 0.002   # random legal chains
+    python benchmarks/studies/stepgen_actions.py --noise 0.002
+    python benchmarks/studies/stepgen_actions.py --chains 03,12,45 --noise 0.005
+    python benchmarks/studies/stepgen_actions.py --random 8 --length 6 --noise 0.002  # legal chains
 
 It also prints the pelvis's displacement over the action in the heading frame of the action's
 start (forward, leftward) and its heading change, and at the end a summary: how many chains were
@@ -29,7 +29,7 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import mjxwalk  # noqa: E402, F401  (first: it imports mujoco.mjx without the Warp noise)
 

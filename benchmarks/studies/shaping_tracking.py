@@ -1,6 +1,6 @@
 """How well low-level actions can track the step generator, by step fraction and command rate.
 
-    PYTHONPATH=. python benchmarks/shaping_tracking.py --demos 4 --actions 4 \
+    PYTHONPATH=. python benchmarks/studies/shaping_tracking.py --demos 4 --actions 4 \
         --settings 2:0.05:measured,2:0.05:target,10:0.03:target,200:0.005:target \
         --json tracking.json
 
