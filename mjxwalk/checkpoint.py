@@ -7,12 +7,14 @@ back as a ``jax.Array`` on the default device and Python scalars as Python scala
 
 ``save_state``, ``restore_state`` and ``restore_policy`` apply it to the trainer's
 ``TrainState``: lean checkpoints (without the replay memory or the env states, as the config
-says), any device count on either side, and the parameters alone for evaluation.
+says), any device count on either side, and the parameters alone for evaluation;
+``save_policy`` writes those alone (a shipped policy, ``mjxwalk.export``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import gc
 import logging
 import re
@@ -349,12 +351,33 @@ def restore_state(
     return restored
 
 
+#: The fields of a ``TrainState`` that a policy is: the parameters and the counters that say how
+#: much training made them; not the acting and target copies, the optimiser state, the replay
+#: memory, the env states, the key or the coverage map.
+POLICY_FIELDS = ("params", "updates", "env_steps", "episodes")
+
+
+def policy_tree(state: TrainState) -> dict:
+    """The ``POLICY_FIELDS`` of ``state``, by name: what a policy checkpoint stores."""
+    return {name: getattr(state, name) for name in POLICY_FIELDS}
+
+
+def save_policy(ckpts, step: int, state: TrainState) -> None:
+    """Saves the policy fields of ``state`` alone as checkpoint ``step`` (``mjxwalk.export``):
+    a few MB where a training checkpoint also holds the optimiser state, two more copies of the
+    parameters and, usually, the replay memory and the env states. ``restore_policy`` reads it
+    as it reads a training checkpoint."""
+    ckpts.save(step, parallel.to_host(policy_tree(state)))
+
+
 def restore_policy(ckpts, abstract: TrainState, step=None) -> TrainState:
-    """The parameters and counters of checkpoint ``step`` (the latest when None), read without
-    the replay memory and the env states (None in the result): what evaluation needs, and
-    readable after a model change that alters the env state's layout."""
-    lean = _strip_empty(abstract.replace(env=None, replay=None, window=None))
-    return ckpts.restore(lean, step, partial=True)
+    """The ``POLICY_FIELDS`` of checkpoint ``step`` (the latest when None), the other fields
+    None: what evaluation needs. A training checkpoint and a policy checkpoint (``save_policy``)
+    read alike: only these leaves are read, so a model change that alters the env state's
+    layout does not matter either."""
+    restored = ckpts.restore(_strip_empty(policy_tree(abstract)), step, partial=True)
+    gone = {f.name: None for f in dataclasses.fields(abstract) if f.name not in POLICY_FIELDS}
+    return abstract.replace(**gone, **restored)
 
 
 # --- orbax helpers ---------------------------------------------------------------------------

@@ -21,7 +21,7 @@ from mjxwalk.errors import UserError
 from mjxwalk.train import config_path
 
 
-def parse_args(argv=None) -> argparse.Namespace:
+def build_parser() -> ArgumentParser:
     parser = ArgumentParser(prog="mjxwalk.demos", description=__doc__.splitlines()[0])
     parser.add_argument(
         "--config", required=True, help="a low-level YAML config (or a name in configs/)"
@@ -30,7 +30,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--out", required=True, help="the .npz file to write")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     parser.add_argument("--json", help="also write the tracking numbers to this JSON file")
-    return parser.parse_args(argv)
+    return parser
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    return build_parser().parse_args(argv)
 
 
 def main(argv=None) -> int:

@@ -5,13 +5,15 @@
         [--safe-mode]
 
 It restores a checkpoint of the run (the latest, or ``--step N``) with the run's saved
-``config.yaml`` and nothing else, and runs ``--episodes`` trials in parallel on the device, each
-from a fresh start pose towards a fresh random goal on the ``env.goal_square``. The agent acts
-greedily (no exploration) with the learned parameters. A trial is the first episode of its env:
-it ends when the robot falls, reaches the goal, hits the time limit, when its physics goes
-non-finite, or when ``--max-seconds`` of simulated time have passed (``cut``). All trials run
-together in jitted ``lax.while_loop`` segments, with a progress line after each, that stop once
-every trial has ended; what an env does after its first episode is masked out.
+``config.yaml`` and nothing else, so a shipped policy folder (``policies/NAME``, which holds
+those two and no training state: ``mjxwalk.policy_folder``) evaluates as a run does. It runs
+``--episodes`` trials in parallel on the device, each from a fresh start pose towards a fresh
+random goal on the ``env.goal_square``. The agent acts greedily (no exploration) with the
+learned parameters. A trial is the first episode of its env: it ends when the robot falls,
+reaches the goal, hits the time limit, when its physics goes non-finite, or when
+``--max-seconds`` of simulated time have passed (``cut``). All trials run together in jitted
+``lax.while_loop`` segments, with a progress line after each, that stop once every trial has
+ended; what an env does after its first episode is masked out.
 
 It prints one row per trial, the columns of the paper's Figure 13 extended (reached goal,
 dangerous actions attempted, fell and when, actions performed, final distance to the goal,
@@ -68,9 +70,11 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+def build_parser() -> ArgumentParser:
     parser = ArgumentParser(prog="mjxwalk.evaluate", description=__doc__.splitlines()[0])
-    parser.add_argument("--run-dir", required=True, help="the run folder to evaluate")
+    parser.add_argument(
+        "--run-dir", required=True, help="the run folder, or shipped policy folder, to evaluate"
+    )
     parser.add_argument(
         "--step", type=_non_negative_int, help="checkpoint to load (default: the latest)"
     )
@@ -116,7 +120,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         action="store_true",
         help="replace dangerous actions by the best safe one (the safeguard; counted either way)",
     )
-    return parser.parse_args(argv)
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    return build_parser().parse_args(argv)
 
 
 def check_args(args: argparse.Namespace) -> None:

@@ -43,7 +43,7 @@ USAGE = """%(prog)s --config FILE [--set KEY=VALUE ...] [--run-dir DIR] [--overw
        %(prog)s --resume --run-dir DIR [--set KEY=VALUE ...] [--config FILE]"""
 
 
-def parse_args(argv=None) -> argparse.Namespace:
+def build_parser() -> ArgumentParser:
     parser = ArgumentParser(prog="mjxwalk.train", usage=USAGE, description=__doc__.splitlines()[0])
     parser.add_argument(
         "--config",
@@ -64,7 +64,11 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="start afresh in an existing --run-dir (the old one is renamed, never deleted)",
     )
     add_distributed_flags(parser)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    args = build_parser().parse_args(argv)
     if args.resume and args.overwrite:
         raise UserError(
             "--resume and --overwrite exclude each other: --resume continues the run in --run-dir,"
