@@ -134,6 +134,35 @@ class Checkpoints:
         with _quiet_absl():
             return sorted(self._manager.all_steps())
 
+    def stored_layout(self, step: int) -> Any:
+        """The tree checkpoint ``step`` holds, with a ``jax.ShapeDtypeStruct`` per array, read
+        from its metadata alone: a template to restore it by without knowing its config.
+
+        Raises:
+            UserError: ``step`` is not saved, or its metadata cannot be read.
+        """
+        steps = self.all_steps()
+        if step not in steps:
+            available = ", ".join(map(str, steps)) or "none"
+            raise UserError(
+                f"checkpoint step {step} not found in {self.directory} (available: {available})"
+            )
+        with _quiet_reads() as quiet:
+            try:
+                metadata = self._manager.item_metadata(step)
+            except Exception as err:  # noqa: BLE001 - orbax raises bare Exception too
+                quiet.failed()
+                metadata, reason = None, _short_reason(err)
+            else:
+                reason = "it has no metadata"
+        if metadata is None:
+            raise UserError(f"checkpoint {step} in {self.directory} cannot be read: {reason}")
+        return jax.tree.map(
+            lambda leaf: jax.ShapeDtypeStruct(tuple(leaf.shape), leaf.dtype),
+            _stored_tree(metadata),
+            is_leaf=lambda leaf: hasattr(leaf, "shape") and hasattr(leaf, "dtype"),
+        )
+
     def restore(
         self,
         template: Any,
@@ -357,24 +386,33 @@ def restore_state(
 POLICY_FIELDS = ("params", "updates", "env_steps", "episodes")
 
 
-def policy_tree(state: TrainState) -> dict:
-    """The ``POLICY_FIELDS`` of ``state``, by name: what a policy checkpoint stores."""
+def policy_tree(state) -> dict:
+    """The ``POLICY_FIELDS`` of ``state`` (a ``TrainState``, or a checkpoint's tree as a dict),
+    by name: what a policy checkpoint stores."""
+    if isinstance(state, dict):
+        return {name: state[name] for name in POLICY_FIELDS if name in state}
     return {name: getattr(state, name) for name in POLICY_FIELDS}
 
 
-def save_policy(ckpts, step: int, state: TrainState) -> None:
-    """Saves the policy fields of ``state`` alone as checkpoint ``step`` (``mjxwalk.export``):
-    a few MB where a training checkpoint also holds the optimiser state, two more copies of the
-    parameters and, usually, the replay memory and the env states. ``restore_policy`` reads it
-    as it reads a training checkpoint."""
-    ckpts.save(step, parallel.to_host(policy_tree(state)))
+def read_policy(ckpts, step: int) -> dict:
+    """The ``POLICY_FIELDS`` of checkpoint ``step``, a training or a policy checkpoint, read by
+    its own layout (no config or trainer needed): what ``mjxwalk.export`` ships."""
+    return ckpts.restore(policy_tree(ckpts.stored_layout(step)), step, partial=True)
+
+
+def save_policy(ckpts, step: int, policy: dict) -> None:
+    """Saves ``policy`` (``read_policy``'s fields) as checkpoint ``step``: a few MB where a
+    training checkpoint also holds the optimiser state, two more copies of the parameters and,
+    usually, the replay memory and the env states. ``restore_policy`` reads it as it reads a
+    training checkpoint."""
+    ckpts.save(step, parallel.to_host(policy_tree(policy)))
 
 
 def restore_policy(ckpts, abstract: TrainState, step=None) -> TrainState:
-    """The ``POLICY_FIELDS`` of checkpoint ``step`` (the latest when None), the other fields
-    None: what evaluation needs. A training checkpoint and a policy checkpoint (``save_policy``)
-    read alike: only these leaves are read, so a model change that alters the env state's
-    layout does not matter either."""
+    """The ``POLICY_FIELDS`` of checkpoint ``step`` (the latest when None), shaped like
+    ``abstract``, the other fields None: what evaluation needs. A training checkpoint and a
+    policy checkpoint (``save_policy``) read alike: only these leaves are read, so a model
+    change that alters the env state's layout does not matter either."""
     restored = ckpts.restore(_strip_empty(policy_tree(abstract)), step, partial=True)
     gone = {f.name: None for f in dataclasses.fields(abstract) if f.name not in POLICY_FIELDS}
     return abstract.replace(**gone, **restored)

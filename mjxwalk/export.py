@@ -3,8 +3,8 @@
     python -m mjxwalk.export --run-dir RUN [--step N] --out policies/NAME --device TEXT
         --commit SHA [--trained TEXT]
 
-It restores checkpoint N of the run (the latest by default) the way ``mjxwalk.evaluate`` does,
-and writes a policy folder (``mjxwalk.policy_folder``): the run's config, a checkpoint of the
+It reads the parameters and counters of checkpoint N of the run (the latest by default) and
+writes a policy folder (``mjxwalk.policy_folder``): the run's config, a checkpoint of the
 parameters and counters alone (a few MB; no optimiser state, replay memory or env states), and
 a README whose four lines say how it was trained (``--trained``, by default the config beside
 it), on what (``--device``, e.g. "one H100"), for how long (the updates, env steps and chunk
@@ -14,8 +14,8 @@ policies/NAME/evaluation.json`` adds the evaluation it produced.
 
 ``--out`` must not exist: nothing is ever overwritten. The folder is written under a temporary
 name and renamed when complete, so a failed export leaves nothing behind. A missing run, no or
-a damaged checkpoint, a config that no longer fits it, or a bad flag is a one-line error with
-exit code 2.
+a damaged checkpoint, an invalid config or a bad flag is a one-line error with exit code 2.
+(Whether the config still fits the parameters is the evaluation's to check.)
 """
 
 from __future__ import annotations
@@ -110,19 +110,19 @@ def export(args: argparse.Namespace) -> int:
     # JAX and the trainer load only once the flags are checked, for a fast --help
     import jax
 
-    from mjxwalk import checkpoint, metrics_log, policy_folder, rundir, trainer
+    from mjxwalk import checkpoint, metrics_log, policy_folder, rundir
     from mjxwalk import config as config_lib
 
     run = rundir.RunDir(Path(args.run_dir))
     cfg = config_lib.from_dict(rundir.saved_config(run))
-    resolved = config_lib.resolve(cfg, jax.default_backend())
-    abstract = trainer.make_train(resolved).abstract_state(jax.random.PRNGKey(cfg.seed))
     ckpts = checkpoint.Checkpoints(run.checkpoints_dir, read_only=True)
     with ckpts:
-        step = ckpts.latest_step() if args.step is None else args.step
-        state = checkpoint.restore_policy(ckpts, abstract, step)  # says when there is none
-    updates = int(state.updates)
-    high, low = (int(word) for word in jax.device_get(state.env_steps))
+        step = args.step if args.step is not None else ckpts.latest_step()
+        if step is None:
+            raise UserError(f"no checkpoints in {run.checkpoints_dir}")
+        policy = checkpoint.read_policy(ckpts, step)
+    updates = int(policy["updates"])
+    high, low = (int(word) for word in jax.device_get(policy["env_steps"]))
     env_steps = (high << 32) | low
     metrics = metrics_log.read_jsonl(run.metrics_path) if run.metrics_path.is_file() else []
 
@@ -133,7 +133,7 @@ def export(args: argparse.Namespace) -> int:
         partial.mkdir()
         rundir.write_config(rundir.RunDir(partial), config_lib.to_dict(cfg))
         with checkpoint.Checkpoints(partial / "checkpoints", keep=1) as written:
-            checkpoint.save_policy(written, step, state)
+            checkpoint.save_policy(written, step, policy)
         lines = {
             "trained": args.trained,
             "on": args.device,
