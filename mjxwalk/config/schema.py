@@ -256,10 +256,10 @@ class AgentConfig:
     """The Q-network and its learning rule (Sec. 3.3.3, Eq. 5-7)."""
 
     hidden: tuple[int, ...] = (256, 256)  # widths of the hidden layers
-    activation: str = "relu"
+    activation: str = "relu"  # of every hidden layer
     gamma: float = 0.5  # discount (the paper's value)
     l1: float = 0.0  # Eq. 5 weight penalties, over the weights (kernels), not the biases
-    l2: float = 0.0
+    l2: float = 0.0  # as l1, for the squared weights
     optimizer: str = "sgd"  # plain SGD at learning_rate is Eq. 7; "adam" is optional
     learning_rate: float = 1e-3  # delta of Eq. 7
     grad_clip: float = 0.0  # global-norm clip; 0 turns it off
@@ -270,7 +270,7 @@ class AgentConfig:
     # 0 means none: the target uses the current parameters, as the paper does.
     target_refresh: int = 0
     # Beyond the paper (each off by default):
-    value: str = "greedy"  # one of VALUE_KINDS
+    value: str = "greedy"  # how the low level scores actions (VALUE_KINDS)
     layer_norm: bool = False  # LayerNorm before every hidden activation
     # Double Q-learning: the online parameters choose the next action, the target ones score it.
     double_q: bool = False
@@ -316,14 +316,14 @@ class TrainConfig:
     mode: str = "replay"
     iterations_per_chunk: int = 50  # act-store-update iterations per jitted chunk
     updates_per_iteration: int = 1  # replay ratio: updates per batched env step
-    minibatch: int = 256
+    minibatch: int = 256  # transitions per update, over all devices
     replay_capacity: int = 262_144  # transitions
     min_replay: int = 4096  # transitions stored before updates begin
     epsilon_start: float = 0.75  # the paper's run used 0.75 throughout (Sec. 3.6.4)
-    epsilon_end: float = 0.75
-    epsilon_decay_updates: int = 1
+    epsilon_end: float = 0.75  # reached linearly after epsilon_decay_updates updates
+    epsilon_decay_updates: int = 1  # updates from epsilon_start to epsilon_end
     checkpoint_every: int = 20  # chunks between checkpoints
-    keep_checkpoints: int = 3
+    keep_checkpoints: int = 3  # the newest this many are kept; older ones are deleted
     save_replay: bool = True  # leave the replay memory out of checkpoints when false
     # Leave the env states out of checkpoints when false (about 67 KB per env: 275 MB at 4096);
     # a resumed run then starts every env on a fresh episode.
@@ -417,10 +417,10 @@ class StepsConfig:
     # Sec. 3.3.2.7 / 4.2: replace dangerous actions by the next-best safe one (counted either way)
     safe_mode: bool = False
     explorer: str = "epsilon"  # epsilon (train.epsilon_*) or annealing (Sec. 3.4.3, Eq. 8-9)
-    anneal_iterations: int = 4
-    anneal_temperature_start: float = 1.0
-    anneal_temperature_end: float = 0.1
-    anneal_decay_updates: int = 20000
+    anneal_iterations: int = 4  # random alternatives tried from the greedy action (Eq. 8)
+    anneal_temperature_start: float = 1.0  # T of Eq. 9 at the first update
+    anneal_temperature_end: float = 0.1  # T after anneal_decay_updates, cooling linearly
+    anneal_decay_updates: int = 20000  # updates from the start temperature to the end one
 
     def validate(self, where: str) -> None:
         if not 1 <= self.max_actions <= 100_000:
@@ -450,7 +450,7 @@ class ShapingConfig:
     """Shaping (Sec. 3.6.4, ``mjxwalk.shaping``): step-generator demonstrations, converted to
     low-level actions, replace the network's action in some episodes or steps. Low level only."""
 
-    enabled: bool = False
+    enabled: bool = False  # shape some episodes (or steps) with demonstrations
     probability: float = 0.5  # chance that an episode (or a step, with per: step) is shaped
     per: str = "episode"  # episode: one coin per episode; step: one per step
     mutation: float = 0.05  # per-joint chance that a shaped action's choice is redrawn at random
@@ -475,8 +475,8 @@ class ShapingConfig:
 class Config:
     """A whole run."""
 
-    phase: str = "low_level"
-    seed: int = 0
+    phase: str = "low_level"  # which of the paper's three phases to train (Sec. 3.4-3.6)
+    seed: int = 0  # of every random draw: start poses, goals, exploration, parameters
     env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
     sim: SimConfig = dataclasses.field(default_factory=SimConfig)
