@@ -10,7 +10,7 @@ env:
   control_hz: 2.0           # Sec. 3.6.5: a new action every 0.5 s
   step_fraction: 0.05       # Sec. 3.6.1: +-5% of the joint's range
   command_base: measured    # Sec. 3.6.5: the change applies to the measured angle
-  keep_target: hold         # ours: a kept joint holds its target (README: the "measured" variant)
+  keep_target: hold         # ours: a kept joint holds its target (RESULTS.md, section 4)
   history: 10               # Sec. 3.6.2: the last 10 actions
   episode_seconds: 600.0    # Sec. 3.6.6: the 10-minute episode
   goal_square: 20.0         # Sec. 4.2: goals on a 20 m square around the start

@@ -2,7 +2,7 @@
 # the 15 walking joints each take one of three commands (the 2-bit code of Sec. 3.6.1), the
 # action is chosen joint by joint, and the agent learns by Q-learning from the low-level state
 # (Sec. 3.6.2). Everything marked "beyond" departs from the paper; configs/low_level.yaml keeps
-# the paper's settings. benchmarks/RESULTS.md ("Low level walks") has what each ingredient did.
+# the paper's settings. benchmarks/RESULTS.md (sections 9-13) has what they did.
 phase: low_level
 seed: 0
 env:

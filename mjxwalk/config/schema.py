@@ -88,7 +88,7 @@ class EnvConfig:
     # servo "target".
     command_base: str = "measured"
     # What a kept joint's target does: "hold" its previous target, or reset to the "measured"
-    # angle (a variant that lets servo sag compound; see the README).
+    # angle (a variant that lets servo sag compound; benchmarks/RESULTS.md, section 4).
     keep_target: str = "hold"
     history: int = 10  # past actions in the state (Sec. 3.6.2)
     episode_seconds: float = 600.0  # time limit: the paper's 10-minute episode
@@ -204,7 +204,7 @@ class RewardConfig:
     # Beyond the paper: an approach pays only as far as the pelvis faces the goal (times the
     # cosine of the goal's bearing, nothing from beside or behind); moving away costs in full.
     # Without it the walk config's policy backs and sidesteps towards goals behind it and falls
-    # (benchmarks/RESULTS.md, "How the walk falls").
+    # (benchmarks/RESULTS.md, section 10).
     progress_facing: bool = False
 
     #: The fields holding each term's best value (the time term's is its start value).

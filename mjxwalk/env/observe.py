@@ -249,7 +249,7 @@ def in_body_frame(f: Features) -> Features:
     left (y); heights and vertical velocities as they were, the support polygon's padding still
     zero. The same robot anywhere on the floor, facing anywhere, then reads the same, as a
     robot's own sensors would; in world coordinates a policy trained near its start meets new
-    inputs 5 m away (``benchmarks/RESULTS.md``, "The walk depends on where it is")."""
+    inputs 5 m away (``benchmarks/RESULTS.md``, section 11)."""
     forward = f.pelvis_xmat[:2, 0] / jnp.maximum(jnp.linalg.norm(f.pelvis_xmat[:2, 0]), 1e-9)
     to_heading = jnp.stack([forward, jnp.stack([-forward[1], forward[0]])])  # rows: x, y axes
 
