@@ -221,6 +221,20 @@ class LowLevelEnv:
         barred = ~jnp.take_along_axis(self.allowed(state), choice[:, None], axis=1)[:, 0]
         return jnp.any(barred)
 
+    def dangerous_directions(self, state: EnvState, directions: jax.Array) -> jax.Array:
+        """``dangerous`` for real-valued ``directions`` (15,): whether any walking joint past an
+        Eq. 15 threshold is told to move further towards that limit (a positive direction past
+        the upper threshold, a negative one past the lower). On directions in {-1, 0, 1} it is
+        ``dangerous`` of their code."""
+        t = self.tables
+        angles = state.data.qpos[t.walking_qpos_adr]
+        lower, upper, _ = reward.angle_thresholds(
+            jnp.asarray(t.walking_range), self.config.reward.angle_margin
+        )
+        return jnp.any(
+            ((directions > 0) & (angles > upper)) | ((directions < 0) & (angles < lower))
+        )
+
     # --- the API ------------------------------------------------------------------------------
 
     def start(self, key: jax.Array):
@@ -293,11 +307,43 @@ class LowLevelEnv:
         every = base.trace_every(every, self.substeps)
         return self._step(state, action, every, attempted_dangerous)
 
+    def step_directions(
+        self,
+        state: EnvState,
+        directions: jax.Array,
+        attempted_dangerous: jax.Array | None = None,
+        every: int | None = None,
+    ):
+        """One command period under real-valued joint ``directions`` (15,) in [-1, 1].
+
+        ``step`` decodes its code to directions in {-1, 0, 1} and runs this same body, so a
+        continuous-action learner (``mjxwalk.baselines``) and the Q-learner share the Command
+        Generator, the physics, the reward and the episode ends. The directions are used as
+        given: the caller bounds them (``command`` clips the targets to the joint ranges).
+        They enter the action history and Eq. 13's sign switches as they are.
+
+        ``attempted_dangerous``: None judges ``directions`` (``dangerous_directions``).
+        ``every``: None returns the state; an int also returns the trace, as ``step_traced``.
+        """
+        if attempted_dangerous is None:
+            attempted_dangerous = self.dangerous_directions(state, directions)
+        every = None if every is None else base.trace_every(every, self.substeps)
+        stepped, trace = self._step_directions(state, directions, every, attempted_dangerous)
+        return stepped if every is None else (stepped, trace)
+
     def _step(self, state: EnvState, action: jax.Array, every: int | None, attempted=None):
-        """``step`` and ``step_traced`` in one body, so the two cannot drift apart."""
-        env, cfg, plan = self.config.env, self.config.reward, self.plan
+        """``step`` and ``step_traced``: the code's directions through ``_step_directions``."""
         attempted_dangerous = self.dangerous(state, action) if attempted is None else attempted
         directions = actions.decode(action)
+        return self._step_directions(state, directions, every, attempted_dangerous, code=action)
+
+    def _step_directions(
+        self, state: EnvState, directions, every: int | None, attempted_dangerous, code=None
+    ):
+        """One body for every step, so the discrete and continuous paths cannot drift apart.
+        ``code``: the action code the directions were decoded from (its invalid fields are
+        counted), or None for real-valued directions."""
+        env, cfg, plan = self.config.env, self.config.reward, self.plan
         data = state.data.replace(ctrl=self.command(state.data, directions))
         data, trace = self._physics(data, every)
 
@@ -350,7 +396,9 @@ class LowLevelEnv:
             metrics={
                 **{f"reward/{k}": jnp.where(finite, v, 0.0) for k, v in terms.items()},
                 "reward/fall": fell.astype(jnp.float32),
-                "invalid_action_fields": actions.invalid_fields(action),
+                "invalid_action_fields": (
+                    jnp.int32(0) if code is None else actions.invalid_fields(code)
+                ),
                 "dangerous_attempts": jnp.asarray(attempted_dangerous, jnp.int32),
             },
             data=data,
