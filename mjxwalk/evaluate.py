@@ -80,6 +80,19 @@ def _non_negative_float(text: str) -> float:
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = ArgumentParser(prog="mjxwalk.evaluate", description=__doc__.splitlines()[0])
+    add_trial_flags(parser)
+    parser.add_argument("--plots", metavar="DIR", help="write training-curve PNGs into DIR")
+    parser.add_argument(
+        "--safe-mode",
+        action="store_true",
+        help="replace dangerous actions by the best safe one (the safeguard; counted either way)",
+    )
+    return parser.parse_args(argv)
+
+
+def add_trial_flags(parser: argparse.ArgumentParser) -> None:
+    """The flags of the trials and their outputs, which ``mjxwalk.baselines.evaluate_ppo``
+    shares: the same trials, defaults and report for every method."""
     parser.add_argument("--run-dir", required=True, help="the run folder to evaluate")
     parser.add_argument(
         "--step", type=_non_negative_int, help="checkpoint to load (default: the latest)"
@@ -109,7 +122,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         " (default: the config's goals, on its env.goal_square)",
     )
     parser.add_argument("--json", metavar="FILE", help="write the table and summary as JSON")
-    parser.add_argument("--plots", metavar="DIR", help="write training-curve PNGs into DIR")
     parser.add_argument(
         "--video",
         metavar="FILE",
@@ -129,12 +141,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="push every trial's pelvis with N newtons, horizontally, for 0.1 s in a random"
         " direction, once in every 4-6 s (default 0: no pushes; env steps of at most 0.1 s only)",
     )
-    parser.add_argument(
-        "--safe-mode",
-        action="store_true",
-        help="replace dangerous actions by the best safe one (the safeguard; counted either way)",
-    )
-    return parser.parse_args(argv)
 
 
 def check_args(args: argparse.Namespace) -> None:

@@ -32,6 +32,7 @@ class ActionSpace:
     values: Callable  # action -> the network's action input
     index: Callable | None  # action -> int32 in [0, num_actions), for the coverage map
     dtype: type = jnp.uint32  # of an action in the replay memory
+    shape: tuple[int, ...] = ()  # of one action: () for a code or an id
 
 
 def base3_index(code: jax.Array) -> jax.Array:

@@ -1,7 +1,7 @@
 """The evaluation of a trained run, behind ``python -m mjxwalk.evaluate`` (the CLI's flags).
 
 - ``run``: restore a run's config and checkpoint (``load_config``, ``load_policy``) and run one
-  evaluation (``evaluate``).
+  evaluation (``evaluate``; ``evaluate_policy`` for a policy restored otherwise).
 - ``rollout``: the trials on the device (``make_rollout``, ``run_trials``, ``eval_steps``).
 - ``report``: the table, summary, JSON and video (``trial_rows``, ``summarise``,
   ``by_goal_bearing``, ``format_table``, ``format_summary``, ``format_bearings``, ``write_json``,
@@ -33,6 +33,7 @@ from mjxwalk.evaluation.rollout import (
 from mjxwalk.evaluation.run import (
     Policy,
     evaluate,
+    evaluate_policy,
     load_config,
     load_policy,
     trial_config,
@@ -48,6 +49,7 @@ __all__ = [
     "by_goal_bearing",
     "eval_steps",
     "evaluate",
+    "evaluate_policy",
     "format_bearings",
     "format_summary",
     "format_table",

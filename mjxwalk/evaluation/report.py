@@ -15,6 +15,8 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from mjxwalk import atlas, render
 from mjxwalk.evaluation import push as push_lib
 
@@ -75,8 +77,9 @@ def trial_rows(out: dict, period: float) -> list[dict]:
                 "goal": [_number(v) for v in out["goal"][i]],
                 "start_distance": _number(out["start_distance"][i]),
                 # the action taken in the trial's first state (a uint32 code at the low level,
-                # an id at the others): the tests re-derive it from the checkpoint
-                "first_action": int(out["first_action"][i]),
+                # an id at the others, 15 directions for a continuous policy): the tests
+                # re-derive it from the checkpoint
+                "first_action": _action(out["first_action"][i]),
             }
         )
     return rows
@@ -89,6 +92,12 @@ def with_pushes(rows: Sequence[dict], push_start_step, period: float) -> list[di
         {**r, **push_lib.count(push_start_step[i], r["actions"], r["fell"], period)}
         for i, r in enumerate(rows)
     ]
+
+
+def _action(value):
+    """An action as JSON: an int for a code or an id, a list of floats for a vector."""
+    value = np.asarray(value)
+    return int(value) if value.ndim == 0 else [float(v) for v in value]
 
 
 def _mean(values: Sequence[float]) -> float | None:

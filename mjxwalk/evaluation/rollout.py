@@ -100,7 +100,7 @@ def make_rollout(
             "state": state,
             "outcome": outcome_of(state),
             "trace": jnp.zeros((max_steps, frames, nq), state.data.qpos.dtype),
-            "first_action": jnp.zeros(num_trials, trainer.space.dtype),
+            "first_action": jnp.zeros((num_trials, *trainer.space.shape), trainer.space.dtype),
             "act_key": act_key,
             "video_trial": video_trial,
             "goal": state.goal,

@@ -133,12 +133,29 @@ def with_goal_distance(cfg, distance: float):
 def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None) -> int:
     enable_compilation_cache()
     policy = load_policy(run.root, cfg, args.step)
+    return evaluate_policy(args, cfg, run, policy, video)
+
+
+def evaluate_policy(
+    args: argparse.Namespace,
+    cfg,
+    run,
+    policy: Policy,
+    video: report_lib.Video | None = None,
+    *,
+    prog: str = "mjxwalk.evaluate",
+    acting: str = "greedy policy",
+) -> int:
+    """The trials of a restored ``policy`` (its trainer, or any object with the trainer's
+    ``env``, ``space`` and ``act``): the table, the summary and what the flags ask for.
+    ``mjxwalk.baselines.evaluate_ppo`` runs its policies through here too, so that both methods
+    get the same trials and the same report. Returns the exit code."""
     env = policy.trainer.env
     max_steps = rollout_lib.eval_steps(args.max_seconds, env.max_steps * env.period, env.period)
     every = render.frame_interval(env.substeps, env.dt)
     print(
-        f"mjxwalk.evaluate: run {run.root}, checkpoint {policy.step} ({policy.updates} updates),"
-        f" phase {cfg.phase}, greedy policy" + (", safe mode" if args.safe_mode else "")
+        f"{prog}: run {run.root}, checkpoint {policy.step} ({policy.updates} updates),"
+        f" phase {cfg.phase}, {acting}" + (", safe mode" if args.safe_mode else "")
     )
     print(
         f"{args.episodes} trials on {jax.devices()[0].platform}, seed {args.seed}, up to"
