@@ -19,8 +19,9 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from mjxwalk import actions
 from mjxwalk.config import Config
-from mjxwalk.env import actions, observe
+from mjxwalk.env import observe
 from mjxwalk.env.low_level import EnvState, LowLevelEnv
 from mjxwalk.errors import ConfigError
 
