@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 import yaml
 
+from mjxwalk import actions, render
 from mjxwalk import config as config_lib
-from mjxwalk import render
 from mjxwalk.baselines import continuous, evaluate_ppo, ppo
 from mjxwalk.baselines import settings as settings_lib
 from mjxwalk.cli import run_main
-from mjxwalk.env import actions, observe, reward
+from mjxwalk.env import observe, reward
 from mjxwalk.env.low_level import LowLevelEnv
 from mjxwalk.evaluation import report as report_lib
 from mjxwalk.evaluation import rollout as rollout_lib
