@@ -8,6 +8,7 @@ import re
 import sys
 from collections.abc import Callable
 
+from mjxwalk.config.schema import SEED_LIMIT, SEED_RANGE
 from mjxwalk.errors import ConfigError, UserError
 
 __all__ = [
@@ -18,6 +19,7 @@ __all__ = [
     "add_override_flag",
     "plain",
     "run_main",
+    "seed",
 ]
 
 EXIT_USAGE = 2
@@ -44,6 +46,20 @@ class ArgumentParser(argparse.ArgumentParser):
 
     def error(self, message: str):
         raise UserError(f"{message} (see --help)")
+
+
+def seed(text: str) -> int:
+    """The argparse type of every seed flag: an integer in [0, 2**32), as ``config.seed`` (the
+    32-bit seed of ``jax.random.PRNGKey``, which would wrap -1 to 2**32 - 1 and 2**32 to 0)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be an integer in {SEED_RANGE}, got {text!r}"
+        ) from None
+    if not 0 <= value < SEED_LIMIT:
+        raise argparse.ArgumentTypeError(f"must be an integer in {SEED_RANGE}, got {value}")
+    return value
 
 
 def add_override_flag(parser, help_text: str = "override one config value (repeatable)") -> None:
@@ -84,7 +100,12 @@ def add_distributed_flags(parser) -> None:
 
 def _env_int(name: str) -> int | None:
     value = os.environ.get(name)
-    return int(value) if value else None
+    if not value:
+        return None
+    try:
+        return int(value)
+    except ValueError:
+        raise UserError(f"${name} must be an integer, got {value!r}") from None
 
 
 def run_main(main: Callable[[], int], prog: str) -> None:

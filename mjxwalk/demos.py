@@ -13,16 +13,24 @@ from __future__ import annotations
 
 import argparse
 import json
+import stat
 from pathlib import Path
 
 from mjxwalk import config as config_lib
+from mjxwalk import paths
 from mjxwalk.cli import ArgumentParser, add_override_flag, run_main
+from mjxwalk.config.schema import SEED_RANGE
 from mjxwalk.errors import UserError
 from mjxwalk.train import config_path
 
 
-def parse_args(argv=None) -> argparse.Namespace:
-    parser = ArgumentParser(prog="mjxwalk.demos", description=__doc__.splitlines()[0])
+def build_parser() -> ArgumentParser:
+    """The command's flags."""
+    parser = ArgumentParser(
+        prog="mjxwalk.demos",
+        description=__doc__.splitlines()[0],
+        epilog=f"The seed (--set seed=N) is an integer in {SEED_RANGE}.",
+    )
     parser.add_argument(
         "--config", required=True, help="a low-level YAML config (or a name in configs/)"
     )
@@ -30,7 +38,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--out", required=True, help="the .npz file to write")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     parser.add_argument("--json", help="also write the tracking numbers to this JSON file")
-    return parser.parse_args(argv)
+    return parser
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    return build_parser().parse_args(argv)
 
 
 def main(argv=None) -> int:
@@ -41,10 +53,15 @@ def main(argv=None) -> int:
     out = Path(args.out)
     if out.suffix != ".npz":
         raise UserError(f"--out must end in .npz, got {out}")
-    if out.exists() and not args.overwrite:
+    st = paths.probe(out, f"--out {out}")
+    if st is not None and not args.overwrite:
         raise UserError(f"{out} exists; pass --overwrite to replace it")
-    if not out.parent.is_dir():
+    folder = paths.probe(out.parent, f"--out {out}")
+    if folder is None or not stat.S_ISDIR(folder.st_mode):
         raise UserError(f"the folder of --out ({out.parent}) does not exist")
+    if args.json:
+        # checked now, not after minutes of recording
+        paths.check_output_file("--json", Path(args.json))
 
     # imported only now: they make device arrays, and --help and the checks need none of it
     from mjxwalk.jax_setup import enable_compilation_cache

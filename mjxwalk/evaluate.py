@@ -36,39 +36,56 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from mjxwalk.cli import ArgumentParser, run_main
+from mjxwalk import paths
+from mjxwalk.cli import ArgumentParser, run_main, seed
+from mjxwalk.config.schema import GOAL_DISTANCE_MAX, SEED_RANGE
 from mjxwalk.errors import UserError
 
 DEFAULT_EPISODES = 10
 DEFAULT_SEED = 0
 
 
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+
+
 def _positive_int(text: str) -> int:
-    value = int(text)
+    value = _int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
 
 
 def _non_negative_int(text: str) -> int:
-    value = int(text)
+    value = _int(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
     return value
 
 
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
-    return value
+def _positive(unit: str):
+    """The argparse type of a positive, finite number of ``unit`` (its messages name it)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be a positive number of {unit}, got {text}")
+        return value
+
+    return parse
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+def build_parser() -> ArgumentParser:
+    """The command's flags."""
     parser = ArgumentParser(prog="mjxwalk.evaluate", description=__doc__.splitlines()[0])
     parser.add_argument("--run-dir", required=True, help="the run folder to evaluate")
     parser.add_argument(
@@ -82,21 +99,23 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument(
         "--seed",
-        type=int,
+        type=seed,
         default=DEFAULT_SEED,
-        help=f"seed of the start poses, goals and greedy joint orders (default {DEFAULT_SEED})",
+        help="seed of the start poses, goals and greedy joint orders, an integer in"
+        f" {SEED_RANGE} (default {DEFAULT_SEED})",
     )
     parser.add_argument(
         "--max-seconds",
-        type=_positive_float,
+        type=_positive("seconds"),
         help="cap on each trial's simulated time (default: the config's env.episode_seconds)",
     )
     parser.add_argument(
         "--goal-distance",
-        type=_positive_float,
+        type=_positive("metres"),
         metavar="D",
-        help="put every trial's goal exactly D m from its start, in a uniformly random direction"
-        " (default: the config's goals, on its env.goal_square)",
+        help="put every trial's goal exactly D m from its start, in a uniformly random direction;"
+        f" beyond the run's goal radius, at most {GOAL_DISTANCE_MAX:g} m (default: the config's"
+        " goals, on its env.goal_square)",
     )
     parser.add_argument("--json", metavar="FILE", help="write the table and summary as JSON")
     parser.add_argument("--plots", metavar="DIR", help="write training-curve PNGs into DIR")
@@ -116,7 +135,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         action="store_true",
         help="replace dangerous actions by the best safe one (the safeguard; counted either way)",
     )
-    return parser.parse_args(argv)
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    return build_parser().parse_args(argv)
 
 
 def check_args(args: argparse.Namespace) -> None:
@@ -125,6 +148,11 @@ def check_args(args: argparse.Namespace) -> None:
     Raises:
         UserError: A flag combination that cannot work, or an output that cannot be written.
     """
+    if args.goal_distance is not None and args.goal_distance > GOAL_DISTANCE_MAX:
+        raise UserError(
+            f"--goal-distance {args.goal_distance:g} m is beyond the {GOAL_DISTANCE_MAX:g} m that"
+            " env.goal_distance allows"
+        )
     if args.video_trial >= args.episodes:
         raise UserError(
             f"--video-trial {args.video_trial} is out of range: there are {args.episodes} trials"
@@ -132,46 +160,9 @@ def check_args(args: argparse.Namespace) -> None:
         )
     for flag, path in (("--json", args.json), ("--video", args.video)):
         if path is not None:
-            check_output_file(flag, Path(path))
+            paths.check_output_file(flag, Path(path))
     if args.plots is not None:
-        check_output_folder("--plots", Path(args.plots))
-
-
-def _nearest_existing(path: Path) -> Path:
-    while not path.exists() and path != path.parent:
-        path = path.parent
-    return path
-
-
-def check_output_file(flag: str, path: Path) -> None:
-    """Refuses, before the evaluation, an output file that could not be written after it (its
-    missing folders are made then).
-
-    Raises:
-        UserError: ``path`` is a folder, is under a file, or cannot be written.
-    """
-    if path.is_dir():
-        raise UserError(f"{flag} {path} is a folder; give a file name")
-    existing = _nearest_existing(path.absolute())
-    if existing != path.absolute() and not existing.is_dir():
-        raise UserError(f"{flag} {path}: {existing} is a file, not a folder")
-    if not os.access(existing, os.W_OK):
-        raise UserError(f"{flag} {path}: cannot write to {existing}")
-
-
-def check_output_folder(flag: str, path: Path) -> None:
-    """Refuses, before the evaluation, an output folder that could not be made or written.
-
-    Raises:
-        UserError: ``path`` is a file, is under a file, or is read-only.
-    """
-    if path.exists() and not path.is_dir():
-        raise UserError(f"{flag} {path} is a file; give a folder (made when missing)")
-    existing = _nearest_existing(path.absolute())
-    if not existing.is_dir():
-        raise UserError(f"{flag} {path}: {existing} is a file, not a folder")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise UserError(f"{flag} {path}: cannot write to {existing}")
+        paths.check_output_folder("--plots", Path(args.plots))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -26,12 +26,14 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import os
+import stat
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from mjxwalk import config as config_lib
+from mjxwalk import paths
 from mjxwalk.errors import UserError
 
 _STAMP = "%Y%m%d-%H%M%S"
@@ -162,22 +164,22 @@ def check_writable(root: str | Path, *, resume: bool, overwrite: bool = False) -
         UserError: ``cannot write to the folder ...``, naming what is in the way.
     """
     root = Path(root)
+    context = f"cannot write to the folder {root}"
     if resume:
         _check_resumable(root)
         run = RunDir(root)
         needed = [root, run.checkpoints_dir, run.tb_dir, run.metrics_path, run.episodes_path]
         for path in needed:
-            if path.exists() and not _writable(path):
+            if paths.probe(path, context) is not None and not _writable(path):
                 what = "it" if path == root else f"its {path.relative_to(root).as_posix()}"
-                raise UserError(f"cannot write to the folder {root}: {what} is read-only")
+                raise UserError(f"{context}: {what} is read-only")
         return
-    if root.exists() and not root.is_dir():
+    st = paths.probe(root, context)
+    if st is not None and not stat.S_ISDIR(st.st_mode):
         return  # prepare says so: a run folder that is a file is no question of permissions
-    existing = root
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        raise UserError(f"cannot write to the folder {root}: {existing} is a file")
+    existing, st = paths.nearest_existing(root, context)
+    if not stat.S_ISDIR(st.st_mode):
+        raise UserError(f"{context}: {existing} is a file")
     if existing != root and not _writable(existing):
         raise UserError(f"cannot write to the folder {root}: {existing} is read-only")
     if overwrite and existing == root and not _writable(root.absolute().parent):
@@ -189,10 +191,11 @@ def check_writable(root: str | Path, *, resume: bool, overwrite: bool = False) -
 
 def _check_resumable(root: Path) -> None:
     """Refuses a ``--resume`` folder that is missing or is a file."""
-    if root.exists() and not root.is_dir():
-        raise UserError(f"cannot resume {root}: it is a file, not a run folder")
-    if not root.is_dir():
+    st = paths.probe(root, f"cannot resume {root}")
+    if st is None:
         raise UserError(f"cannot resume {root}: no such folder")
+    if not stat.S_ISDIR(st.st_mode):
+        raise UserError(f"cannot resume {root}: it is {paths.kind(st)}, not a run folder")
 
 
 def free_name(path: Path) -> Path:
@@ -230,8 +233,11 @@ def saved_config(run: RunDir | str | Path) -> dict:
         UserError: The file is missing, is not YAML or does not hold a mapping.
     """
     path = run.config_path if isinstance(run, RunDir) else RunDir(Path(run)).config_path
-    if not path.is_file():
+    st = paths.probe(path, str(path))
+    if st is None:
         raise UserError(f"{path} not found")
+    if not stat.S_ISREG(st.st_mode):
+        raise UserError(f"{path} is not a regular file: it is {paths.kind(st)}")
     try:
         raw = config_lib.parse_yaml(path.read_bytes().decode("utf-8"))
     except (UnicodeDecodeError, yaml.reader.ReaderError):

@@ -28,13 +28,15 @@ multi-host run, start one process per host with ``--coordinator HOST:PORT --num-
 from __future__ import annotations
 
 import argparse
+import stat
 from pathlib import Path
 
 import jax
 
 from mjxwalk import config as config_lib
-from mjxwalk import parallel, rundir
+from mjxwalk import parallel, paths, rundir
 from mjxwalk.cli import ArgumentParser, add_distributed_flags, add_override_flag, run_main
+from mjxwalk.config.schema import SEED_RANGE
 from mjxwalk.errors import UserError
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -43,8 +45,15 @@ USAGE = """%(prog)s --config FILE [--set KEY=VALUE ...] [--run-dir DIR] [--overw
        %(prog)s --resume --run-dir DIR [--set KEY=VALUE ...] [--config FILE]"""
 
 
-def parse_args(argv=None) -> argparse.Namespace:
-    parser = ArgumentParser(prog="mjxwalk.train", usage=USAGE, description=__doc__.splitlines()[0])
+#: What --help says of the seed.
+EPILOG = f"The seed (--set seed=N) is an integer in {SEED_RANGE}."
+
+
+def build_parser() -> ArgumentParser:
+    """The command's flags."""
+    parser = ArgumentParser(
+        prog="mjxwalk.train", usage=USAGE, description=__doc__.splitlines()[0], epilog=EPILOG
+    )
     parser.add_argument(
         "--config",
         metavar="FILE",
@@ -64,7 +73,11 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="start afresh in an existing --run-dir (the old one is renamed, never deleted)",
     )
     add_distributed_flags(parser)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    args = build_parser().parse_args(argv)
     if args.resume and args.overwrite:
         raise UserError(
             "--resume and --overwrite exclude each other: --resume continues the run in --run-dir,"
@@ -139,8 +152,14 @@ def check_memory(cfg, make_env=None) -> None:
 def _check_demo_file(cfg) -> None:
     """A missing ``shaping.demo_file`` is refused before the run folder is made."""
     demo_file = cfg.shaping.demo_file
-    if cfg.shaping.enabled and demo_file and not Path(demo_file).is_file():
-        raise UserError(f"config.shaping.demo_file: demonstration file {demo_file} does not exist")
+    if not (cfg.shaping.enabled and demo_file):
+        return
+    where = "config.shaping.demo_file"
+    st = paths.probe(demo_file, f"{where} {demo_file}")
+    if st is None:
+        raise UserError(f"{where}: demonstration file {demo_file} does not exist")
+    if not stat.S_ISREG(st.st_mode):
+        raise UserError(f"{where} {demo_file} is not a regular file: it is {paths.kind(st)}")
 
 
 def main(argv=None, make_env=None) -> int:

@@ -256,7 +256,7 @@ CLI_CASES = [
         lambda tmp: ["--config", "no/such.yaml"],
         "config file not found: no/such.yaml",
     ),
-    ("num-envs", _tiny("env.num_envs=-2"), "config.env.num_envs must be >= 1 or 'auto', got -2"),
+    ("num-envs", _tiny("env.num_envs=-2"), "config.env.num_envs must be a positive integer"),
     (
         "unknown-key",
         _tiny("agent.widths=3"),

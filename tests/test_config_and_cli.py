@@ -48,10 +48,16 @@ def test_overrides_are_parsed_as_yaml_and_validated():
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        (["env.num_envs=0"], "config.env.num_envs must be >= 1 or 'auto', got 0"),
-        (["env.num_envs=1.5"], "config.env.num_envs must be int or str, got 1.5"),
-        (["env.num_envs=true"], "config.env.num_envs must be int or str, got True"),
-        (["env.num_envs=many"], "config.env.num_envs must be >= 1 or 'auto', got 'many'"),
+        (["env.num_envs=0"], "config.env.num_envs must be a positive integer or 'auto', got 0"),
+        (["env.num_envs=1.5"], "config.env.num_envs must be a positive integer or 'auto', got 1.5"),
+        (
+            ["env.num_envs=true"],
+            "config.env.num_envs must be a positive integer or 'auto', got True",
+        ),
+        (
+            ["env.num_envs=many"],
+            "config.env.num_envs must be a positive integer or 'auto', got 'many'",
+        ),
         (["agent.learning_rate=-0.1"], "config.agent.learning_rate must be > 0, got -0.1"),
         (["agent.hidden=[8, x]"], "config.agent.hidden[1] must be int, got 'x'"),
         (["env.keep_target=drift"], "config.env.keep_target must be one of"),

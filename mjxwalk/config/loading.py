@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import stat
 import types
 import typing
 from pathlib import Path
@@ -23,8 +24,9 @@ from typing import Any
 
 import yaml
 
-from mjxwalk.config.schema import Config
-from mjxwalk.errors import ConfigError
+from mjxwalk import paths
+from mjxwalk.config.schema import POSITIVE_OR_AUTO, Config
+from mjxwalk.errors import ConfigError, UserError
 
 #: YAML 1.2's float literals that YAML 1.1 reads as strings: an exponent without a dot or without
 #: a sign (``1e-4``, ``1e6``, ``1.0e6``, ``.5e3``). Integers and YAML 1.1's floats keep the
@@ -90,6 +92,8 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
                 return _coerce(value, option, where)
             except ConfigError:
                 continue
+        if set(args) == {int, str}:  # a count or "auto", the only such keys
+            raise ConfigError(f"{where} {POSITIVE_OR_AUTO}, got {value!r}")
         names = " or ".join(a.__name__ for a in args)
         raise ConfigError(f"{where} must be {names}, got {value!r}")
     if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
@@ -159,10 +163,17 @@ def from_dict(raw: dict, overrides: typing.Sequence[str] = ()) -> Config:
 def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
     """Reads a YAML config file; raises ``ConfigError`` for any problem with it."""
     path = Path(path)
-    if path.is_dir():
-        raise ConfigError(f"config {path} is a folder, not a YAML file")
-    if not path.is_file():
+    try:
+        st = paths.probe(path, f"config {path}")
+    except UserError as err:
+        raise ConfigError(str(err)) from None
+    if st is None:
         raise ConfigError(f"config file not found: {path}")
+    if stat.S_ISDIR(st.st_mode):
+        raise ConfigError(f"config {path} is a folder, not a YAML file")
+    if not stat.S_ISREG(st.st_mode):
+        # /dev/null, a named pipe: reading one would give nothing, or wait for a writer
+        raise ConfigError(f"config {path} is not a regular file: it is {paths.kind(st)}")
     try:
         raw = parse_yaml(path.read_bytes().decode("utf-8"))
     except (UnicodeDecodeError, yaml.reader.ReaderError):

@@ -16,6 +16,14 @@ from mjxwalk.atlas import CONTACT_SETS, SCENE_XML
 from mjxwalk.errors import ConfigError
 
 PHASES = ("high_level", "mixed_level", "low_level")
+#: Seeds are 32-bit: ``config.seed`` and every seed flag take an integer in [0, SEED_LIMIT).
+SEED_LIMIT = 2**32
+SEED_RANGE = "[0, 2**32)"
+#: What the keys that take a count or ``auto`` accept (``env.num_envs``, ``train.devices``,
+#: ``train.replay_groups``), for their messages.
+POSITIVE_OR_AUTO = "must be a positive integer or 'auto'"
+#: The farthest goal ``env.goal_distance`` (and ``mjxwalk.evaluate --goal-distance``) may ask for.
+GOAL_DISTANCE_MAX = 1000.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,9 +58,9 @@ def _check_range(where: str, name: str, value: float, lo: float, hi: float, unit
         raise ConfigError(f"{where}.{name} must be in [{lo}, {hi}]{unit}, got {value}")
 
 
-def _check_positive(where: str, name: str, value: float) -> None:
+def _check_positive(where: str, name: str, value: float, unit: str = "") -> None:
     if not value > 0:
-        raise ConfigError(f"{where}.{name} must be > 0, got {value}")
+        raise ConfigError(f"{where}.{name} must be > 0{unit}, got {value}")
 
 
 @functools.cache
@@ -123,7 +131,7 @@ class EnvConfig:
 
     def validate(self, where: str) -> None:
         if self.num_envs != "auto" and (isinstance(self.num_envs, str) or self.num_envs < 1):
-            raise ConfigError(f"{where}.num_envs must be >= 1 or 'auto', got {self.num_envs!r}")
+            raise ConfigError(f"{where}.num_envs {POSITIVE_OR_AUTO}, got {self.num_envs!r}")
         _check_range(where, "control_hz", self.control_hz, 0.1, 200.0, " Hz")
         _check_range(where, "step_fraction", self.step_fraction, 1e-4, 1.0)
         if self.command_base not in COMMAND_BASES:
@@ -136,23 +144,25 @@ class EnvConfig:
                 f"{where}.keep_target must be one of {list(KEEP_TARGETS)}, got {self.keep_target!r}"
             )
         if not 0 <= self.history <= 100:
-            raise ConfigError(f"{where}.history must be in [0, 100], got {self.history}")
+            raise ConfigError(
+                f"{where}.history must be in [0, 100] past actions, got {self.history}"
+            )
         whole_steps(where, 1.0 / self.control_hz, scene_timestep())
         if self.episode_seconds < 1.0 / self.control_hz:
             raise ConfigError(
                 f"{where}.episode_seconds must be at least one command period"
                 f" ({1.0 / self.control_hz} s), got {self.episode_seconds}"
             )
-        _check_positive(where, "goal_square", self.goal_square)
+        _check_positive(where, "goal_square", self.goal_square, " m")
         _check_range(
             where, "goal_min_distance", self.goal_min_distance, 0.0, 0.45 * self.goal_square, " m"
         )
-        _check_positive(where, "goal_radius", self.goal_radius)
+        _check_positive(where, "goal_radius", self.goal_radius, " m")
         _check_range(where, "fall_pelvis_z", self.fall_pelvis_z, 0.0, 0.9, " m")
         _check_range(where, "fall_tilt_deg", self.fall_tilt_deg, 1.0, 180.0, " deg")
         _check_range(where, "contact_height", self.contact_height, 0.0, 0.05, " m")
         _check_range(where, "contact_force", self.contact_force, 0.0, 1000.0, " N")
-        _check_range(where, "goal_distance", self.goal_distance, 0.0, 1000.0, " m")
+        _check_range(where, "goal_distance", self.goal_distance, 0.0, GOAL_DISTANCE_MAX, " m")
         if 0 < self.goal_distance <= self.goal_radius:
             raise ConfigError(
                 f"{where}.goal_distance ({self.goal_distance} m) must exceed goal_radius"
@@ -361,15 +371,21 @@ class TrainConfig:
             raise ConfigError(f"{where}.min_replay must be >= 0, got {self.min_replay}")
         if self.min_replay > self.replay_capacity:
             raise ConfigError(
-                f"{where}.min_replay ({self.min_replay}) must not exceed replay_capacity"
-                f" ({self.replay_capacity})"
+                f"{where}.min_replay ({self.min_replay} transitions) must not exceed"
+                f" replay_capacity ({self.replay_capacity} transitions)"
+            )
+        if self.mode == "replay" and self.minibatch > self.replay_capacity:
+            # sampling with replacement would draw most rows twice or more, every update
+            raise ConfigError(
+                f"{where}.minibatch ({self.minibatch} transitions) must not exceed"
+                f" replay_capacity ({self.replay_capacity} transitions)"
             )
         _check_range(where, "epsilon_start", self.epsilon_start, 0.0, 1.0)
         _check_range(where, "epsilon_end", self.epsilon_end, 0.0, 1.0)
         for name in ("devices", "replay_groups"):
             value = getattr(self, name)
             if value != "auto" and (isinstance(value, str) or value < 1):
-                raise ConfigError(f"{where}.{name} must be >= 1 or 'auto', got {value!r}")
+                raise ConfigError(f"{where}.{name} {POSITIVE_OR_AUTO}, got {value!r}")
         if self.replay_groups != "auto" and self.mode == "replay":
             for name in ("minibatch", "replay_capacity"):
                 if getattr(self, name) % self.replay_groups:
@@ -489,8 +505,8 @@ class Config:
     def validate(self, where: str = "config") -> None:
         if self.phase not in PHASES:
             raise ConfigError(f"{where}.phase must be one of {list(PHASES)}, got {self.phase!r}")
-        if not 0 <= self.seed < 2**32:  # jax.random.PRNGKey takes a 32-bit seed
-            raise ConfigError(f"{where}.seed must be in [0, 2**32), got {self.seed}")
+        if not 0 <= self.seed < SEED_LIMIT:  # jax.random.PRNGKey takes a 32-bit seed
+            raise ConfigError(f"{where}.seed must be in {SEED_RANGE}, got {self.seed}")
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             if dataclasses.is_dataclass(value):
@@ -499,6 +515,12 @@ class Config:
             raise ConfigError(
                 f"{where}.agent.value: factorised is for the low level's per-joint actions"
                 f" (phase is {self.phase})"
+            )
+        if self.agent.double_q and self.agent.target_refresh == 0:
+            # without a target network both halves of the double estimate are the online
+            # parameters: plain Q-learning under another name
+            raise ConfigError(
+                f"{where}.agent.double_q needs agent.target_refresh above 0 (a target network)"
             )
         if self.agent.n_step > 1 and self.train.mode != "replay":
             raise ConfigError(f"{where}.agent.n_step > 1 needs train.mode: replay")

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import stat
 from pathlib import Path
 
 import jax
 
-from mjxwalk import checkpoint, plots, render, rundir, trainer
+from mjxwalk import checkpoint, paths, plots, render, rundir, trainer
 from mjxwalk import config as config_lib
 from mjxwalk.errors import UserError
 from mjxwalk.evaluation import report as report_lib
@@ -31,12 +32,13 @@ def load_config(run_dir: str | Path, backend: str):
         ConfigError: ``config.yaml`` is not a valid config.
     """
     root = Path(run_dir)
-    if root.exists() and not root.is_dir():
-        raise UserError(f"run folder {root} is a file, not a folder")
-    if not root.is_dir():
+    st = paths.probe(root, f"run folder {root}")
+    if st is None:
         raise UserError(f"run folder {root} not found")
+    if not stat.S_ISDIR(st.st_mode):
+        raise UserError(f"run folder {root} is {paths.kind(st)}, not a folder")
     run = rundir.RunDir(root)
-    if not run.config_path.is_file():
+    if paths.probe(run.config_path, f"run folder {root}") is None:
         raise UserError(f"{root} is not a run folder: it has no config.yaml")
     cfg = config_lib.from_dict(rundir.saved_config(run))
     return trial_config(config_lib.resolve(cfg, backend))
