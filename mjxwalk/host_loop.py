@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.experimental import multihost_utils
 
-from mjxwalk import checkpoint, chunk_metrics, log_cut, metrics_log, parallel, trainer
+from mjxwalk import checkpoint, chunk_metrics, log_cut, metrics_log, parallel, stopping, trainer
 from mjxwalk.errors import UserError
 from mjxwalk.jax_setup import enable_compilation_cache
 from mjxwalk.shaping import demo_set
@@ -50,9 +50,12 @@ def _stop_agreed(stop) -> bool:
     return bool(multihost_utils.broadcast_one_to_all(np.asarray(stop.requested)))
 
 
-def train(cfg, run, resume: bool, make_env=None) -> int:
+def train(cfg, run, resume: bool, make_env=None, stop=None) -> int:
     """The host loop. ``make_env(cfg)`` builds the env (the phase's own when None; the tests
-    pass a toy env)."""
+    pass a toy env). ``stop`` is the command's ``stopping.RunStop`` (a plain
+    ``metrics_log.StopSignal`` for the loop when None): the start-up's writes to the run folder
+    happen under its ``writing``, and its ``begin_training`` comes just before the first chunk."""
+    stop = stop if stop is not None else stopping.LoopStop()
     enable_compilation_cache()
     t = cfg.train
     writer = parallel.is_writer()
@@ -65,11 +68,12 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
         f" run folder {run.root}"
     )
     env = make_env(cfg) if make_env is not None else None
-    shaping = _shaping(cfg, run, env, say) if cfg.shaping.enabled else None
+    shaping = _shaping(cfg, run, env, say, stop) if cfg.shaping.enabled else None
     trainer_ = trainer.make_train(cfg, env, mesh=mesh, shaping=shaping)
     ckpts = None
     if writer:
-        ckpts = checkpoint.Checkpoints(run.checkpoints_dir, keep=t.keep_checkpoints)
+        with stop.writing():
+            ckpts = checkpoint.Checkpoints(run.checkpoints_dir, keep=t.keep_checkpoints)
     elif resume and run.checkpoints_dir.is_dir():
         ckpts = checkpoint.Checkpoints(run.checkpoints_dir, read_only=True)
     abstract = trainer_.abstract_state(jax.random.PRNGKey(cfg.seed))
@@ -83,13 +87,17 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
     if resume and writer:
         # The killed run may have logged updates after its last checkpoint; this run logs them
         # again, so they move aside first (mjxwalk.log_cut).
-        for note in log_cut.cut_logs(run, int(state.updates)):
+        with stop.writing():
+            notes = log_cut.cut_logs(run, int(state.updates))
+        for note in notes:
             say(note)
 
     start = time.monotonic()
-    chunk = trainer_.jit_chunk().lower(state).compile()
+    chunk = compile_chunk(trainer_, state)
     compile_s = time.monotonic() - start
 
+    # from here on a stop ends the loop with a checkpoint; the writers below make the logs
+    stop.begin_training()
     if writer:
         metrics_file = metrics_log.JsonlWriter(run.metrics_path)
         episodes_file = metrics_log.JsonlWriter(run.episodes_path)
@@ -98,7 +106,7 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
     else:
         metrics_file = episodes_file = board = progress_display = _Nowhere()
     chunks_done = stalled = 0
-    with metrics_log.StopSignal() as stop, progress_display as progress:
+    with stop.training(), progress_display as progress:
         progress.compile_done(compile_s)
         while int(state.updates) < t.total_updates and not _stop_agreed(stop):
             tic = time.monotonic()
@@ -149,7 +157,12 @@ def train(cfg, run, resume: bool, make_env=None) -> int:
     return 0
 
 
-def _shaping(cfg, run, env, say):
+def compile_chunk(trainer_, state):
+    """The chunk compiled for ``state``'s shapes: the longest step of the start-up."""
+    return trainer_.jit_chunk().lower(state).compile()
+
+
+def _shaping(cfg, run, env, say, stop):
     """The shaping explorer of the run: its demonstration set is read from ``shaping.demo_file``,
     or from the run folder's ``demos.npz``, which is recorded first when it is missing."""
     s = cfg.shaping
@@ -160,7 +173,8 @@ def _shaping(cfg, run, env, say):
     else:
         demos = demo_set.build(cfg, say)
         if parallel.is_writer():
-            demo_set.save(path, demos)
+            with stop.writing():
+                demo_set.save(path, demos)
             say(f"  saved as {path}")
     if not demos.lengths.any():
         raise UserError(

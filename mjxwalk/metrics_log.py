@@ -497,16 +497,19 @@ class StopSignal:
             return
         self.signal = signum
         if self._note:
-            name = signal.Signals(signum).name
-            # the host loop checks the flag between jitted chunks, so the chunk running now ends
-            message = (
-                f"\n{name}: stopping after the current chunk of updates, with a checkpoint"
-                " (Ctrl-C again to quit now)\n"
-            )
-            # os.write on fd 2 rather than print: a handler can run in the middle of another
-            # print, and re-entering a buffered stream raises.
-            with contextlib.suppress(OSError):
-                os.write(2, message.encode())
+            self._write_note(signum)
+
+    def _write_note(self, signum: int) -> None:
+        name = signal.Signals(signum).name
+        # the host loop checks the flag between jitted chunks, so the chunk running now ends
+        message = (
+            f"\n{name}: stopping after the current chunk of updates, with a checkpoint"
+            " (Ctrl-C again to quit now)\n"
+        )
+        # os.write on fd 2 rather than print: a handler can run in the middle of another
+        # print, and re-entering a buffered stream raises.
+        with contextlib.suppress(OSError):
+            os.write(2, message.encode())
 
     def install(self) -> StopSignal:
         """Installs the handlers (done by ``with``)."""

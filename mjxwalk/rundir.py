@@ -8,6 +8,7 @@ Layout::
         episodes.jsonl   one JSON object per finished episode
         checkpoints/     orbax checkpoints, one folder per saved step
         tb/              TensorBoard event files
+        train.lock       locked while a trainer writes the folder (``mjxwalk.run_lock``)
 
 Safety rules, so that nothing a user has is lost without being asked:
 
@@ -19,10 +20,14 @@ Safety rules, so that nothing a user has is lost without being asked:
   record of how the run began. A resumed run continues with it (``resumed_config``): only the keys
   in ``RESUMABLE_CHANGES`` may change, by ``--set`` or by a ``--config`` that matches it otherwise
   (``config_mismatch``).
+* A trainer holds the folder's lock (``claim``) from before its first write until it exits;
+  another trainer on the folder is refused. A new run that stops before its first chunk leaves
+  no folder (``Claim.undo`` removes what it wrote, and nothing else).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
 import os
@@ -33,8 +38,9 @@ from typing import Any
 import yaml
 
 from mjxwalk import config as config_lib
-from mjxwalk import paths
+from mjxwalk import paths, run_lock
 from mjxwalk.errors import UserError
+from mjxwalk.run_lock import LOCK_NAME, RunLock
 
 _STAMP = "%Y%m%d-%H%M%S"
 #: Keys that may differ between a run's saved config and the one given with --resume.
@@ -99,7 +105,7 @@ def prepare(
     config_dict: dict,
     now: datetime.datetime | None = None,
 ) -> RunDir:
-    """Checks the safety rules for a run folder and sets it up.
+    """Checks the safety rules for a run folder and sets it up (``claim`` without the lock).
 
     A new run (``resume=False``) gets a fresh folder holding ``config.yaml`` (``config_dict`` as
     YAML). A resumed run gets its folder back untouched; read its config with ``saved_config``.
@@ -119,31 +125,170 @@ def prepare(
     Raises:
         UserError: The flags conflict, or the folder does not fit them.
     """
+    return claim(
+        path, resume=resume, overwrite=overwrite, config_dict=config_dict, now=now, lock=False
+    ).run
+
+
+#: What a trainer writes to a new run folder before its first chunk of updates: what
+#: ``Claim.undo`` removes (folders only when empty). Anything else found there stays.
+STARTUP_FILES = ("config.yaml", "config.yaml.tmp", "demos.npz")
+STARTUP_FOLDERS = ("checkpoints",)
+
+
+@dataclasses.dataclass
+class Claim:
+    """A run folder a trainer writes to: its paths, the lock it holds on it, and what making it
+    did, so that a run stopped before its first chunk can leave no new folder (``undo``)."""
+
+    run: RunDir
+    lock: RunLock | None
+    resume: bool
+    made: tuple[Path, ...] = ()  # the folders this claim created, innermost first
+    aside: Path | None = None  # where --overwrite moved the folder that was there
+    wrote: bool = False  # whether this process wrote the new run's config (a multi-host
+    # run's other processes write nothing, and must remove nothing)
+
+    def release(self) -> None:
+        if self.lock is not None:
+            self.lock.release()
+
+    def undo(self) -> str:
+        """Takes a new run's folder back to how it was before: removes what the trainer wrote
+        before its first chunk (``STARTUP_FILES``, empty ``STARTUP_FOLDERS``), the lock file
+        and the folders the claim made, and moves an overwritten folder back. A resumed run's
+        folder is left as it is, but for a lock file this claim made. Never removes anything
+        else.
+
+        Returns:
+            What was done, for the stop line.
+        """
+        root = self.run.root
+        if not self.wrote and not self.resume:
+            return f"{root} was written by another process"
+        if self.resume:
+            if self.lock is not None and self.lock.created:
+                self.lock.remove()
+            return f"--resume --run-dir {root} continues it"
+        for name in STARTUP_FILES:
+            with contextlib.suppress(FileNotFoundError):
+                (root / name).unlink()
+        for name in STARTUP_FOLDERS:
+            with contextlib.suppress(OSError):  # missing, or not empty: then it stays
+                (root / name).rmdir()
+        if self.lock is not None and self.lock.created:
+            self.lock.remove()
+        for folder in self.made:
+            try:
+                folder.rmdir()
+            except OSError:
+                break  # not empty: someone else's files are in it
+        if root.exists():
+            if root not in self.made:
+                return f"{root} holds nothing of this run"
+            return f"{root} is left: it holds files this run did not make"
+        if self.aside is not None:
+            self.aside.rename(root)
+            return f"removed the new run folder {root} and moved {self.aside} back to it"
+        return f"removed the new run folder {root}"
+
+
+def claim(
+    path: str | Path,
+    *,
+    resume: bool,
+    overwrite: bool,
+    config_dict: dict,
+    now: datetime.datetime | None = None,
+    lock: bool = True,
+) -> Claim:
+    """``prepare``, holding the folder's lock (``mjxwalk.run_lock``) when ``lock`` is true.
+
+    The lock is taken before anything is written: on the folder being resumed, on the old
+    folder before ``--overwrite`` moves it aside (so a running trainer's folder is never moved),
+    and on a new folder as soon as it is made, before ``config.yaml``. A folder another trainer
+    holds is refused (``UserError``) with nothing changed.
+    """
     root = Path(path)
     if resume and overwrite:
         raise UserError("--resume and --overwrite cannot be used together")
     check_writable(root, resume=resume, overwrite=overwrite)
     if resume:
         run = RunDir(root)
-        if not run.config_path.is_file():
+        if paths.probe(run.config_path, f"cannot resume {root}") is None:
             raise UserError(
                 f"cannot resume {root}: it has no config.yaml, so it is not a run folder"
             )
-        return run
+        return Claim(run, RunLock(root) if lock else None, resume=True)
 
-    if root.exists() and not root.is_dir():
+    st = paths.probe(root, f"run folder {root}")
+    if st is not None and not stat.S_ISDIR(st.st_mode):
         raise UserError(f"run folder {root} exists and is not a folder")
-    if root.is_dir() and any(root.iterdir()):
+    aside = None
+    if st is not None and _holds_something(root):
         if not overwrite:
-            raise UserError(
-                f"run folder {root} already exists; pass --resume to continue it or --overwrite "
-                "to replace it"
-            )
-        root.rename(_aside_name(root, now if now is not None else datetime.datetime.now()))
-    root.mkdir(parents=True, exist_ok=True)
+            raise _already_exists(root)
+        old = RunLock(root) if lock else None  # refuses the folder of a running trainer
+        aside = _aside_name(root, now if now is not None else datetime.datetime.now())
+        root.rename(aside)
+        if old is not None:
+            if old.created:  # the lock file was made for the move alone
+                (aside / LOCK_NAME).unlink()
+            old.release()
+    made = _make_folders(root)
+    try:
+        held = RunLock(root) if lock else None
+    except UserError:
+        _remove_empty(made)
+        raise
+    if _holds_something(root):  # another trainer made it and wrote to it meanwhile
+        if held is not None and held.created:
+            held.remove()
+        elif held is not None:
+            held.release()
+        _remove_empty(made)
+        raise _already_exists(root)
     run = RunDir(root)
     write_config(run, config_dict)
-    return run
+    return Claim(run, held, resume=False, made=made, aside=aside, wrote=True)
+
+
+def _already_exists(root: Path) -> UserError:
+    return UserError(
+        f"run folder {root} already exists; pass --resume to continue it or --overwrite "
+        "to replace it"
+    )
+
+
+def _holds_something(root: Path) -> bool:
+    """Whether a folder holds anything but a lock file (which an ended trainer leaves)."""
+    return any(entry.name != LOCK_NAME for entry in root.iterdir())
+
+
+def _make_folders(root: Path) -> tuple[Path, ...]:
+    """Makes ``root`` and the missing folders above it; returns those this call made,
+    innermost first (one made by another process at the same moment is not among them)."""
+    missing = []
+    current = root
+    while paths.probe(current, f"cannot write to the folder {root}") is None:
+        missing.append(current)
+        current = current.parent
+    made = []
+    for folder in reversed(missing):
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            continue
+        made.append(folder)
+    return tuple(reversed(made))
+
+
+def _remove_empty(folders: tuple[Path, ...]) -> None:
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
 
 
 def _writable(path: Path) -> bool:
@@ -173,6 +318,7 @@ def check_writable(root: str | Path, *, resume: bool, overwrite: bool = False) -
             if paths.probe(path, context) is not None and not _writable(path):
                 what = "it" if path == root else f"its {path.relative_to(root).as_posix()}"
                 raise UserError(f"{context}: {what} is read-only")
+        run_lock.check_free(root)
         return
     st = paths.probe(root, context)
     if st is not None and not stat.S_ISDIR(st.st_mode):
@@ -180,6 +326,8 @@ def check_writable(root: str | Path, *, resume: bool, overwrite: bool = False) -
     existing, st = paths.nearest_existing(root, context)
     if not stat.S_ISDIR(st.st_mode):
         raise UserError(f"{context}: {existing} is a file")
+    if existing == root:
+        run_lock.check_free(root)  # a running trainer's folder: neither a new run nor a move
     if existing != root and not _writable(existing):
         raise UserError(f"cannot write to the folder {root}: {existing} is read-only")
     if overwrite and existing == root and not _writable(root.absolute().parent):

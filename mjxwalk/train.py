@@ -5,6 +5,7 @@ The command line of the training run: it validates the config and prepares the r
 (``mjxwalk.host_loop``), which runs jitted chunks of ``mjxwalk.trainer`` and between them prints
 progress and writes ``metrics.jsonl``, ``episodes.jsonl``, TensorBoard events and orbax
 checkpoints. Reaching ``train.total_updates``, Ctrl-C or SIGTERM saves a checkpoint and exits 0;
+a stop before the first chunk (``mjxwalk.stopping``) exits 0 at once, leaving no new run folder.
 ``--resume`` continues from the latest one (``mjxwalk.rundir.resumed_config`` says what may
 change). When the latest cannot be read (damaged files, or the empty step folder of a save cut
 short), ``--resume`` stops with one line naming the newest checkpoint that reads; it never falls
@@ -18,6 +19,7 @@ Run folder (``--run-dir``, default ``runs/<phase>-s<seed>-<time>``)::
     episodes.jsonl    one line per finished episode (a uniform sample, capped per chunk)
     tb/               TensorBoard event files
     checkpoints/      orbax checkpoints, one per saved update count
+    train.lock        locked while a trainer writes the folder (``mjxwalk.run_lock``)
 
 The trainer spreads over every device JAX sees (``train.devices``, ``mjxwalk.parallel``). For a
 multi-host run, start one process per host with ``--coordinator HOST:PORT --num-processes N
@@ -28,16 +30,18 @@ multi-host run, start one process per host with ``--coordinator HOST:PORT --num-
 from __future__ import annotations
 
 import argparse
+import contextlib
 import stat
 from pathlib import Path
 
 import jax
 
 from mjxwalk import config as config_lib
-from mjxwalk import parallel, paths, rundir
+from mjxwalk import parallel, paths, rundir, stopping
 from mjxwalk.cli import ArgumentParser, add_distributed_flags, add_override_flag, run_main
 from mjxwalk.config.schema import SEED_RANGE
 from mjxwalk.errors import UserError
+from mjxwalk.run_lock import LOCK_NAME
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 # argparse's own usage line would show --config as optional: it is required unless resuming.
@@ -45,8 +49,15 @@ USAGE = """%(prog)s --config FILE [--set KEY=VALUE ...] [--run-dir DIR] [--overw
        %(prog)s --resume --run-dir DIR [--set KEY=VALUE ...] [--config FILE]"""
 
 
-#: What --help says of the seed.
-EPILOG = f"The seed (--set seed=N) is an integer in {SEED_RANGE}."
+#: What --help says of stopping, the folder's lock and the seed.
+EPILOG = (
+    "Stopping: Ctrl-C or SIGTERM while training saves a checkpoint after the current chunk and"
+    " exits 0; a second Ctrl-C quits at once (exit 130). Before the first chunk (building the"
+    " env and compiling, minutes on a CPU) the first Ctrl-C or SIGTERM stops at once and exits"
+    " 0: a new run's folder is removed, a resumed run's folder is left for --resume. A trainer"
+    f" locks its run folder ({LOCK_NAME}): a second one on it is refused. The seed (--set"
+    f" seed=N) is an integer in {SEED_RANGE}."
+)
 
 
 def build_parser() -> ArgumentParser:
@@ -97,10 +108,11 @@ def config_path(name: str) -> Path:
     return path
 
 
-def load_config(args: argparse.Namespace, backend: str, make_env=None):
-    """The resolved config and the run folder, with every check done before anything is
-    written: the config, the run folder's permissions (at once), then whether the state fits
-    in memory (``check_memory``, which traces the trainer's init)."""
+def load_config(args: argparse.Namespace, backend: str, make_env=None, stop=None):
+    """The resolved config and the run folder (a ``rundir.Claim``: the folder's lock held), with
+    every check done before anything is written: the config, the run folder's permissions and
+    lock (at once), then whether the state fits in memory (``check_memory``, which traces the
+    trainer's init). ``stop`` (a ``stopping.RunStop``) learns how to undo the claim."""
     if not parallel.is_writer():
         # another process of a multi-host run: the same config, and no writes
         if not args.run_dir:
@@ -111,7 +123,7 @@ def load_config(args: argparse.Namespace, backend: str, make_env=None):
             cfg = config_lib.load(config_path(args.config), args.overrides)
         cfg = config_lib.resolve(cfg, backend)
         check_memory(cfg, make_env)
-        return cfg, rundir.RunDir(Path(args.run_dir))
+        return cfg, rundir.Claim(rundir.RunDir(Path(args.run_dir)), None, resume=args.resume)
     if args.resume:
         if not args.run_dir:
             raise UserError("--resume needs --run-dir, the run folder to continue")
@@ -120,9 +132,7 @@ def load_config(args: argparse.Namespace, backend: str, make_env=None):
         cfg = rundir.resumed_config(args.run_dir, args.overrides, given, backend)
         config_lib.derive(cfg, backend, parallel.device_count(cfg))  # the batch splits evenly
         check_memory(cfg, make_env)
-        return cfg, rundir.prepare(
-            args.run_dir, resume=True, overwrite=False, config_dict=config_lib.to_dict(cfg)
-        )
+        return cfg, _claim(stop, args.run_dir, resume=True, overwrite=False, cfg=cfg)
     if not args.config:
         raise UserError("--config is required (e.g. --config configs/low_level.yaml)")
     if jax.process_count() > 1 and not args.run_dir:
@@ -133,9 +143,19 @@ def load_config(args: argparse.Namespace, backend: str, make_env=None):
     root = args.run_dir or rundir.default_run_dir(cfg.phase, cfg.seed)
     rundir.check_writable(root, resume=False, overwrite=args.overwrite)
     check_memory(cfg, make_env)
-    return cfg, rundir.prepare(
-        root, resume=False, overwrite=args.overwrite, config_dict=config_lib.to_dict(cfg)
-    )
+    return cfg, _claim(stop, root, resume=False, overwrite=args.overwrite, cfg=cfg)
+
+
+def _claim(stop, root, *, resume: bool, overwrite: bool, cfg) -> rundir.Claim:
+    """The run folder, claimed under ``stop``'s lock so that a stop cannot cut the claim in
+    half, and undone by it if the run stops before training."""
+    with stop.writing() if stop is not None else contextlib.nullcontext():
+        claim = rundir.claim(
+            root, resume=resume, overwrite=overwrite, config_dict=config_lib.to_dict(cfg)
+        )
+        if stop is not None:
+            stop.on_stop(claim.undo)
+    return claim
 
 
 def check_memory(cfg, make_env=None) -> None:
@@ -166,6 +186,12 @@ def main(argv=None, make_env=None) -> int:
     """The command. ``make_env(cfg)`` builds the env (the phase's own when None; the tests pass
     a toy env)."""
     args = parse_args(argv)
+    # until training begins a SIGTERM or Ctrl-C stops at once, leaving no new run folder
+    with stopping.RunStop("mjxwalk.train") as stop:
+        return _train(args, make_env, stop)
+
+
+def _train(args: argparse.Namespace, make_env, stop: stopping.RunStop) -> int:
     # before anything touches a device: a multi-host run must join first
     parallel.initialize_distributed(args.coordinator, args.num_processes, args.process_id)
     # imported only now: its modules make device arrays, and --help needs none of it
@@ -183,8 +209,18 @@ def main(argv=None, make_env=None) -> int:
             envs[key] = build(cfg)
         return envs[key]
 
-    cfg, run = load_config(args, jax.default_backend(), shared_env)
-    return host_loop.train(cfg, run, resume=args.resume, make_env=shared_env)
+    cfg, claim = load_config(args, jax.default_backend(), shared_env, stop)
+    try:
+        return host_loop.train(cfg, claim.run, resume=args.resume, make_env=shared_env, stop=stop)
+    except BaseException:
+        # an error before the first chunk (a checkpoint that cannot be restored, say) leaves
+        # the folder as a stop then would: no new folder, a resumed one as it was
+        with stop.writing():
+            if not stop.training_began:
+                claim.undo()
+        raise
+    finally:
+        claim.release()
 
 
 if __name__ == "__main__":

@@ -12,6 +12,9 @@ in the order a chunk reaches them:
   orbax's temporary folder, which is not yet renamed to the step's folder (committed);
 * ``saved``: the checkpoint is committed.
 
+``compile`` (not among ``PHASES``: it comes once, before every chunk) pauses as the chunk's
+compile starts, the run folder made and locked (``tests/test_signals.py``).
+
 Without ``$MJXWALK_TEST_PAUSE`` it is a plain training run.
 """
 
@@ -24,15 +27,16 @@ from pathlib import Path
 
 from orbax.checkpoint._src.path import atomicity
 
-from mjxwalk import checkpoint, metrics_log, train
+from mjxwalk import checkpoint, host_loop, metrics_log, train
 from mjxwalk.cli import run_main
 from tests.testing_envs import PointEnv
 
 PHASES = ("metrics", "logged", "save", "saved")
+PAUSES = (*PHASES, "compile")
 
 
 def _install(phase: str, count: int, marker: Path) -> None:
-    seen = dict.fromkeys(PHASES, 0)
+    seen = dict.fromkeys(PAUSES, 0)
 
     def reached(name: str, before_pause=lambda: None) -> None:
         seen[name] += 1
@@ -72,6 +76,13 @@ def _install(phase: str, count: int, marker: Path) -> None:
             reached("save")
         return await finalize(self, *args, **kwargs)
 
+    compile_chunk = host_loop.compile_chunk
+
+    def pause_and_compile(trainer, state):
+        reached("compile")
+        return compile_chunk(trainer, state)
+
+    host_loop.compile_chunk = pause_and_compile
     metrics_log.JsonlWriter.write = write_and_check
     metrics_log.TensorBoardWriter.scalars = scalars_and_check
     checkpoint.Checkpoints.save = save_and_check
@@ -82,6 +93,6 @@ if __name__ == "__main__":
     pause = os.environ.get("MJXWALK_TEST_PAUSE")
     if pause:
         phase, count = pause.split(":")
-        assert phase in PHASES, phase
+        assert phase in PAUSES, phase
         _install(phase, int(count), Path(os.environ["MJXWALK_TEST_PAUSED"]))
     run_main(lambda: train.main(sys.argv[1:], make_env=PointEnv), "mjxwalk.train")
