@@ -325,3 +325,19 @@ def test_every_seed_flag_of_every_command_takes_the_same_range_and_says_so():
     for text in ("-1", str(2**32), "1e3", ""):
         with pytest.raises(argparse.ArgumentTypeError, match=r"must be an integer in \[0, 2"):
             cli.seed(text)
+
+
+def test_more_trials_than_memory_holds_is_refused_before_they_are_made(monkeypatch):
+    from mjxwalk import memory
+    from mjxwalk.errors import UserError
+    from mjxwalk.evaluation import run
+
+    monkeypatch.setattr(memory, "host_available_bytes", lambda: 8 * 2**30)
+    # 67 KB an env, the low level's state on a CPU: 10**12 trials are 67 PB
+    with pytest.raises(UserError) as caught:
+        run.check_trials_fit(10**12, 67_000)
+    assert str(caught.value) == (
+        "--episodes 1000000000000 needs at least 60936.1 TiB of memory for the trials' states,"
+        " but the host has 8.0 GiB available; lower --episodes"
+    )
+    run.check_trials_fit(100_000, 67_000)  # 6.2 GiB: fits

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import jax
 
-from mjxwalk import checkpoint, paths, plots, render, rundir, trainer
+from mjxwalk import checkpoint, memory, paths, plots, render, rundir, trainer
 from mjxwalk import config as config_lib
 from mjxwalk.errors import UserError
 from mjxwalk.evaluation import report as report_lib
@@ -59,6 +59,7 @@ class Policy:
     params: dict
     step: int
     updates: int
+    env_state_bytes: int = 0  # the memory one env's state takes (one trial holds one)
 
 
 def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
@@ -87,7 +88,14 @@ def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
         # only the parameters and counters: no replay memory to read, and env states that a
         # changed model (other contact slots, say) would no longer fit
         state = checkpoint.restore_policy(ckpts, abstract, chosen)
-    return Policy(trainer=trainer_, params=state.params, step=chosen, updates=int(state.updates))
+    per_env = memory.state_size(abstract).parts["env"] // int(cfg.env.num_envs)
+    return Policy(
+        trainer=trainer_,
+        params=state.params,
+        step=chosen,
+        updates=int(state.updates),
+        env_state_bytes=per_env,
+    )
 
 
 def evaluate(args: argparse.Namespace) -> int:
@@ -131,9 +139,29 @@ def with_goal_distance(cfg, distance: float):
     return trial_config(dataclasses.replace(cfg, env=env))
 
 
+def check_trials_fit(episodes: int, env_state_bytes: int) -> None:
+    """Refuses, before anything is compiled, trials whose env states alone cannot fit in
+    memory (a lower bound, as ``mjxwalk.memory``'s: a refusal is certain, a pass no promise).
+
+    Raises:
+        UserError: ``--episodes N needs at least X of memory ...``.
+    """
+    need = episodes * env_state_bytes
+    device = jax.devices()[0]
+    have, where = memory.device_bytes(device), f"the device ({device.device_kind}) has"
+    if have is None:
+        have, where = memory.host_available_bytes(), "the host has"
+    if have is not None and need > have:
+        raise UserError(
+            f"--episodes {episodes} needs at least {memory.format_bytes(need)} of memory for the"
+            f" trials' states, but {where} {memory.format_bytes(have)} available; lower --episodes"
+        )
+
+
 def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None) -> int:
     enable_compilation_cache()
     policy = load_policy(run.root, cfg, args.step)
+    check_trials_fit(args.episodes, policy.env_state_bytes)
     env = policy.trainer.env
     max_steps = rollout_lib.eval_steps(args.max_seconds, env.max_steps * env.period, env.period)
     every = render.frame_interval(env.substeps, env.dt)
