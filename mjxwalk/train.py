@@ -41,6 +41,7 @@ from mjxwalk import parallel, paths, rundir, stopping
 from mjxwalk.cli import ArgumentParser, add_distributed_flags, add_override_flag, run_main
 from mjxwalk.config.schema import SEED_RANGE
 from mjxwalk.errors import UserError
+from mjxwalk.jax_setup import cache_dir
 from mjxwalk.run_lock import LOCK_NAME
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -131,6 +132,7 @@ def load_config(args: argparse.Namespace, backend: str, make_env=None, stop=None
         given = config_path(args.config) if args.config else None
         cfg = rundir.resumed_config(args.run_dir, args.overrides, given, backend)
         config_lib.derive(cfg, backend, parallel.device_count(cfg))  # the batch splits evenly
+        print(startup_line(), flush=True)
         check_memory(cfg, make_env)
         return cfg, _claim(stop, args.run_dir, resume=True, overwrite=False, cfg=cfg)
     if not args.config:
@@ -142,6 +144,7 @@ def load_config(args: argparse.Namespace, backend: str, make_env=None, stop=None
     _check_demo_file(cfg)
     root = args.run_dir or rundir.default_run_dir(cfg.phase, cfg.seed)
     rundir.check_writable(root, resume=False, overwrite=args.overwrite)
+    print(startup_line(), flush=True)  # the checks above take a moment, the rest minutes
     check_memory(cfg, make_env)
     return cfg, _claim(stop, root, resume=False, overwrite=args.overwrite, cfg=cfg)
 
@@ -156,6 +159,25 @@ def _claim(stop, root, *, resume: bool, overwrite: bool, cfg) -> rundir.Claim:
         if stop is not None:
             stop.on_stop(claim.undo)
     return claim
+
+
+#: Seconds from the start to the first chunk with an empty compilation cache: the default config
+#: (configs/low_level.yaml) on a 2-core Intel Xeon took 399 s of CPU time (building the env,
+#: tracing, compiling init and the chunk), one core busy throughout: XLA compiled on one thread.
+#: So an idle 2-core machine takes about as long; this one was shared with other work (1368 s).
+CPU_STARTUP_S = 400
+
+
+def startup_line() -> str:
+    """The line printed as the start-up's minutes of building the env and compiling begin,
+    which would otherwise pass in silence."""
+    where = f"cached after in {cache_dir()}"
+    if jax.default_backend() == "cpu":
+        return (
+            f"mjxwalk.train: compiling the training chunk; about {CPU_STARTUP_S} s on a 2-core"
+            f" CPU for configs/low_level.yaml, {where}"
+        )
+    return f"mjxwalk.train: compiling the training chunk; {where}"
 
 
 def check_memory(cfg, make_env=None) -> None:

@@ -147,6 +147,8 @@ def test_two_trainers_on_one_new_folder_one_is_refused_and_sigterm_leaves_no_fol
     # the pid is there unless the holder had locked the file but not yet written to it
     assert match["pid"] in (None, str(holder.proc.pid))
     assert not refused.paused() and holder.proc.poll() is None
+    # the first thing it said, before minutes of building and compiling
+    assert holder.out.read_text().splitlines()[0] == train.startup_line()
     assert sorted(p.name for p in run.iterdir()) == ["checkpoints", "config.yaml", LOCK_NAME]
     assert (run / LOCK_NAME).read_text() == f"{holder.proc.pid}\n"
 
