@@ -70,8 +70,9 @@ def mjx_model(mj_model):
     return mjx.put_model(mj_model)
 
 
-def run_python(*args: str, timeout: float = 600):
-    """Runs ``python ARGS`` from the repository root; returns the CompletedProcess."""
+def run_python(*args: str, timeout: float = 600, env: dict | None = None):
+    """Runs ``python ARGS`` from the repository root, with ``env`` over this process's
+    environment; returns the CompletedProcess."""
     import subprocess
 
     return subprocess.run(
@@ -80,7 +81,7 @@ def run_python(*args: str, timeout: float = 600):
         capture_output=True,
         text=True,
         timeout=timeout,
-        env=dict(os.environ),
+        env={**os.environ, **(env or {})},
     )
 
 
@@ -146,8 +147,10 @@ def low_env(tiny_config, mj_model, mjx_model):
     )
 
 
-def train_cli(*args, timeout=900):
-    result = run_python("-m", "mjxwalk.train", "--config", str(TINY_CONFIG), *args, timeout=timeout)
+def train_cli(*args, timeout=900, env=None):
+    result = run_python(
+        "-m", "mjxwalk.train", "--config", str(TINY_CONFIG), *args, timeout=timeout, env=env
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     return result
 

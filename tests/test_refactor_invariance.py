@@ -1,37 +1,55 @@
 """Training behaviour is pinned, and old checkpoints still restore for evaluation.
 
 Three chunks of the tiny config (``tests/data/tiny.yaml``, seed 0), trained through the CLI, must
-give parameters whose hash is ``PARAMS_SHA256``: the hash of the same run at commit 0d0c3c6,
-before the refactor of issue 15, re-pinned once since for a guard that moves a few ulp (see
-``PARAMS_SHA256``). A change that alters training by one bit fails here; a change meant to alter
-it updates the hash (``python -m tests.test_refactor_invariance`` prints it) and says why.
+give parameters whose hash is ``PARAMS_SHA256``. A change that alters training by one bit fails
+here; a change meant to alter it updates the hash (``python -m tests.test_refactor_invariance``
+prints it) and says why.
 
-``tests/data/ckpt_0d0c3c6`` is that run's folder as 0d0c3c6 wrote it (config and one lean
+The bits of a CPU run depend on the processor, not only on the code and the versions, so the run
+is pinned (``PINNED_ENV``): XLA's CPU code to AVX2 and FMA (``--xla_cpu_max_isa=AVX2``), and the
+LAPACK kernels to OpenBLAS's Haswell ones (``OPENBLAS_CORETYPE``; jaxlib's CPU Cholesky and
+triangular solves, which MJX's solver uses, are scipy's OpenBLAS, which otherwise picks its
+kernels by the processor). Measured with this run on a 2-core Intel Xeon with AVX-512 (jax
+0.9.2, scipy 1.17.1, OpenBLAS 0.3.30): unpinned 98e6acbb, ISA capped at AVX2 98e6acbb too (XLA
+keeps to 256-bit vectors by default), capped at AVX (no FMA) 504f3d85, AVX2 with the Haswell
+kernels (OpenBLAS picked its SkylakeX ones) 84ef261c, the same on one core as on two. So each pin
+changes bits that the other leaves alone. They need not be all there is: an AMD EPYC, unpinned
+(AVX2, and OpenBLAS's Zen kernels, which are its Haswell ones), gave 2476bcc1, not 84ef261c. So
+the test first runs ``tests.numerics_probe`` under the same pins and compares the hash only on a
+machine whose probe is ``PROBE_SHA256``, the pinning machine's; elsewhere it skips, saying why
+(as it does on a processor without AVX2 and FMA, which cannot run the pinned code).
+
+``tests/data/ckpt_0d0c3c6`` is a run folder as commit 0d0c3c6 wrote it (config and one lean
 checkpoint, no replay memory or env states); evaluation must still restore it, to the hash it
-had then (``OLD_PARAMS_SHA256``).
+had then (``OLD_PARAMS_SHA256``): reading needs no arithmetic, so that holds on any machine.
 """
 
 from __future__ import annotations
 
 import hashlib
+import platform
 import shutil
 import sys
 from pathlib import Path
 
 import jax
 import numpy as np
+import pytest
 
 from mjxwalk import evaluation
 
-from .conftest import REPO, train_cli
+from .conftest import REPO, run_python, train_cli
 
-#: sha256 of the parameters after 3 chunks (12 updates), computed by ``params_sha256``.
-#: Re-pinned for issue 19's non-finite guard, which also judges an update's result (new
-#: parameters and optimiser state): the run skips nothing and its losses agree to 1e-7, but once
-#: the keep-or-skip choice depends on the update's result XLA compiles the update differently, and
-#: about 170 of the 12,097 parameters move by a few ulp (at most 1.5e-8). The hash at 0d0c3c6,
-#: and up to that change, was 7d885e6248ae6096ac8bc5f52f627d023d61cb245559b0ee41288d384b8bc15b.
-PARAMS_SHA256 = "743151fd680f388b9ba3855d8f5745b64c21c371595c441fd882083a5a25aa78"
+#: sha256 of the parameters after 3 chunks (12 updates) under ``PINNED_ENV``, computed by
+#: ``params_sha256``. Re-pinned for issue 34, when the run was first pinned to an instruction
+#: set and LAPACK kernels: the earlier hash, 743151fd (and 7d885e62 before issue 19's guard),
+#: was of whatever the machine that made it computed, and no other processor reproduced it.
+PARAMS_SHA256 = "84ef261c137dae80c4044a9dd1029e84ebb3db79618e6a968e7efed952cccacb"
+#: ``tests.numerics_probe`` under ``PINNED_ENV`` on the machine that made ``PARAMS_SHA256``.
+PROBE_SHA256 = "7c88f1300d9032da2cbf6fd509f98801ee07159bdfce299c762df29c1283e3b0"
+#: The environment of the pinned run and of the probe (it replaces any XLA_FLAGS of the caller,
+#: which could change the code too).
+PINNED_ENV = {"XLA_FLAGS": "--xla_cpu_max_isa=AVX2", "OPENBLAS_CORETYPE": "Haswell"}
 #: The same run's hash as 0d0c3c6 trained and saved it: what its checkpoint must restore to.
 OLD_PARAMS_SHA256 = "7d885e6248ae6096ac8bc5f52f627d023d61cb245559b0ee41288d384b8bc15b"
 CHUNKS = 3
@@ -48,6 +66,39 @@ FLAGS = (
     "--set",
     "train.keep_checkpoints=1",
 )
+#: A cold compile of the pinned programs on a loaded 2-core CPU took up to 16 minutes.
+TIMEOUT_S = 1800
+
+
+def cpu_flags() -> set[str] | None:
+    """The processor's feature flags (``/proc/cpuinfo``), or None where they cannot be read."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return None
+
+
+def why_not_comparable() -> str | None:
+    """Why this machine's pinned run cannot be compared with the pin, or None when it can."""
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return f"the pin is of x86-64 arithmetic; this machine is {platform.machine()}"
+    flags = cpu_flags()
+    if flags is not None and not {"avx2", "fma"} <= flags:
+        return "this processor lacks AVX2 or FMA, so it cannot run the pinned code"
+    result = run_python("-m", "tests.numerics_probe", env=PINNED_ENV, timeout=TIMEOUT_S)
+    assert result.returncode == 0, result.stderr[-3000:]
+    probe = result.stdout.split()[-1]
+    if probe != PROBE_SHA256:
+        return (
+            f"this machine's pinned float32 arithmetic differs from the pinning machine's"
+            f" (tests.numerics_probe {probe[:8]}, not {PROBE_SHA256[:8]}), so its training"
+            " cannot repeat the pinned run's bits"
+        )
+    return None
 
 
 def params_sha256(params) -> str:
@@ -68,10 +119,13 @@ def restored(run_dir: Path) -> evaluation.Policy:
 
 
 def train(run_dir: Path) -> None:
-    train_cli("--run-dir", str(run_dir), *FLAGS)
+    train_cli("--run-dir", str(run_dir), *FLAGS, env=PINNED_ENV, timeout=TIMEOUT_S)
 
 
 def test_three_chunks_train_the_pinned_parameters(tmp_path):
+    reason = why_not_comparable()
+    if reason is not None:
+        pytest.skip(reason)
     run = tmp_path / "pinned"
     train(run)
     policy = restored(run)
@@ -88,11 +142,13 @@ def test_a_checkpoint_of_0d0c3c6_restores_for_evaluation(tmp_path):
 
 
 if __name__ == "__main__":
-    # python -m tests.test_refactor_invariance [RUN_DIR]: trains the run and prints its hash
+    # python -m tests.test_refactor_invariance [RUN_DIR]: trains the pinned run and prints its
+    # hash and the probe's, the two to pin
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("/tmp/mjxwalk-pinned")
     if out.exists():
         shutil.rmtree(out)
     train(out)
     policy = restored(out)
     digest = params_sha256(policy.params)
-    print(f"step {policy.step}, {policy.updates} updates, params sha256 {digest}")
+    probe = run_python("-m", "tests.numerics_probe", env=PINNED_ENV).stdout.split()[-1]
+    print(f"step {policy.step}, {policy.updates} updates, params sha256 {digest}, probe {probe}")
