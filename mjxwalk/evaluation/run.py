@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import stat
 from pathlib import Path
 
 import jax
 
-from mjxwalk import checkpoint, plots, render, rundir, trainer
+from mjxwalk import checkpoint, memory, paths, plots, render, rundir, trainer
 from mjxwalk import config as config_lib
 from mjxwalk.errors import UserError
 from mjxwalk.evaluation import push as push_lib
@@ -32,12 +33,13 @@ def load_config(run_dir: str | Path, backend: str):
         ConfigError: ``config.yaml`` is not a valid config.
     """
     root = Path(run_dir)
-    if root.exists() and not root.is_dir():
-        raise UserError(f"run folder {root} is a file, not a folder")
-    if not root.is_dir():
+    st = paths.probe(root, f"run folder {root}")
+    if st is None:
         raise UserError(f"run folder {root} not found")
+    if not stat.S_ISDIR(st.st_mode):
+        raise UserError(f"run folder {root} is {paths.kind(st)}, not a folder")
     run = rundir.RunDir(root)
-    if not run.config_path.is_file():
+    if paths.probe(run.config_path, f"run folder {root}") is None:
         raise UserError(f"{root} is not a run folder: it has no config.yaml")
     cfg = config_lib.from_dict(rundir.saved_config(run))
     return trial_config(config_lib.resolve(cfg, backend))
@@ -58,6 +60,7 @@ class Policy:
     params: dict
     step: int
     updates: int
+    env_state_bytes: int = 0  # the memory one env's state takes (one trial holds one)
 
 
 def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
@@ -86,7 +89,14 @@ def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
         # only the parameters and counters: no replay memory to read, and env states that a
         # changed model (other contact slots, say) would no longer fit
         state = checkpoint.restore_policy(ckpts, abstract, chosen)
-    return Policy(trainer=trainer_, params=state.params, step=chosen, updates=int(state.updates))
+    per_env = memory.state_size(abstract).parts["env"] // int(cfg.env.num_envs)
+    return Policy(
+        trainer=trainer_,
+        params=state.params,
+        step=chosen,
+        updates=int(state.updates),
+        env_state_bytes=per_env,
+    )
 
 
 def evaluate(args: argparse.Namespace) -> int:
@@ -130,9 +140,29 @@ def with_goal_distance(cfg, distance: float):
     return trial_config(dataclasses.replace(cfg, env=env))
 
 
+def check_trials_fit(episodes: int, env_state_bytes: int) -> None:
+    """Refuses, before anything is compiled, trials whose env states alone cannot fit in
+    memory (a lower bound, as ``mjxwalk.memory``'s: a refusal is certain, a pass no promise).
+
+    Raises:
+        UserError: ``--episodes N needs at least X of memory ...``.
+    """
+    need = episodes * env_state_bytes
+    device = jax.devices()[0]
+    have, where = memory.device_bytes(device), f"the device ({device.device_kind}) has"
+    if have is None:
+        have, where = memory.host_available_bytes(), "the host has"
+    if have is not None and need > have:
+        raise UserError(
+            f"--episodes {episodes} needs at least {memory.format_bytes(need)} of memory for the"
+            f" trials' states, but {where} {memory.format_bytes(have)} available; lower --episodes"
+        )
+
+
 def _evaluate(args: argparse.Namespace, cfg, run, video: report_lib.Video | None) -> int:
     enable_compilation_cache()
     policy = load_policy(run.root, cfg, args.step)
+    check_trials_fit(args.episodes, policy.env_state_bytes)
     return evaluate_policy(args, cfg, run, policy, video)
 
 
