@@ -8,8 +8,8 @@ import re
 import sys
 from collections.abc import Callable
 
-from mjxwalk.config.schema import SEED_LIMIT, SEED_RANGE
 from mjxwalk.errors import ConfigError, UserError
+from mjxwalk.seeds import SEED_LIMIT, SEED_RANGE
 
 __all__ = [
     "EXIT_USAGE",

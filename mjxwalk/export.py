@@ -29,7 +29,7 @@ from pathlib import Path
 
 from mjxwalk.cli import ArgumentParser, run_main
 from mjxwalk.errors import UserError
-from mjxwalk.evaluate import check_output_folder
+from mjxwalk.paths import check_output_folder
 
 PROG = "mjxwalk.export"
 DEFAULT_TRAINED = "`python -m mjxwalk.train` with the config.yaml beside this file"

@@ -14,11 +14,9 @@ from xml.etree import ElementTree
 
 from mjxwalk.atlas import CONTACT_SETS, SCENE_XML
 from mjxwalk.errors import ConfigError
+from mjxwalk.seeds import SEED_LIMIT, SEED_RANGE
 
 PHASES = ("high_level", "mixed_level", "low_level")
-#: Seeds are 32-bit: ``config.seed`` and every seed flag take an integer in [0, SEED_LIMIT).
-SEED_LIMIT = 2**32
-SEED_RANGE = "[0, 2**32)"
 #: What the keys that take a count or ``auto`` accept (``env.num_envs``, ``train.devices``,
 #: ``train.replay_groups``), for their messages.
 POSITIVE_OR_AUTO = "must be a positive integer or 'auto'"
