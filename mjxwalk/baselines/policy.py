@@ -9,8 +9,9 @@ A PPO run folder (``python -m mjxwalk.baselines.ppo``)::
     policies/<env steps, 12 digits>/   Brax's own PPO checkpoint: the observation normaliser,
                        the policy and the value parameters, and ppo_network_config.json
 
-Each policy folder is written by ``brax.training.agents.ppo.checkpoint.save``, so Brax's
-``checkpoint.load_policy`` reads it too. ``PPOActor`` is what ``mjxwalk.evaluation`` needs of a
+Each policy folder is written by ``brax.training.agents.ppo.checkpoint.save`` (its network config
+without the null initialisers Brax 0.14.2 cannot read back), so Brax's ``checkpoint.load_policy``
+reads it too. ``PPOActor`` is what ``mjxwalk.evaluation`` needs of a
 trainer (``env``, ``space``, ``act``): its greedy action is the policy's mean action (the mode
 of Brax's tanh-normal, ``tanh`` of the mean), through the same continuous env.
 """
@@ -20,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import tempfile
 from pathlib import Path
 
 import jax
@@ -35,6 +37,7 @@ from mjxwalk.trainer import Acted
 
 POLICIES = "policies"
 POLICIES_LOG = "policies.jsonl"
+NETWORK_CONFIG = "ppo_network_config.json"  # Brax's name for it
 
 
 def network_factory(settings: PPOSettings):
@@ -69,8 +72,20 @@ def save(run_root: Path, params, settings: PPOSettings, observation_size: int, r
         network_factory=network_factory(settings),
     )
     ppo_checkpoint.save(Path(run_root) / POLICIES, env_steps, params, config)
+    _drop_null_initialisers(folder / NETWORK_CONFIG)
     with open(Path(run_root) / POLICIES_LOG, "a") as log:
         log.write(json.dumps({**record, "path": str(folder.relative_to(run_root))}) + "\n")
+
+
+def _drop_null_initialisers(path: Path) -> None:
+    """Brax 0.14.2 writes an initialiser it was not given (``mean_kernel_init_fn``) as null,
+    which its own ``load_config`` cannot read back (it looks the name up); without the entry
+    the network factory takes its default, None, as when it was saved."""
+    config = json.loads(path.read_text())
+    kwargs = config["network_factory_kwargs"]
+    for name in [k for k, v in kwargs.items() if k.endswith("_init_fn") and v is None]:
+        del kwargs[name]
+    path.write_text(json.dumps(config))
 
 
 def saved_records(run_root: Path) -> list[dict]:
@@ -130,6 +145,17 @@ class PPOActor:
         return Acted(action, no, attempted, no, no, jnp.zeros(n, jnp.float32))
 
 
+def _network_config(path: Path):
+    """Brax's network config of a saved policy, read by Brax (``load_config``) from a copy
+    without null initialisers (``_drop_null_initialisers``), so that policies saved as Brax
+    writes them read too; the file itself is left as it is."""
+    with tempfile.TemporaryDirectory() as tmp:
+        copy = Path(tmp) / NETWORK_CONFIG
+        copy.write_text(path.read_text())
+        _drop_null_initialisers(copy)
+        return brax_checkpoint.load_config(copy)
+
+
 @dataclasses.dataclass(frozen=True)
 class Restored:
     """A restored policy: its actor, Brax's parameters and its record in policies.jsonl."""
@@ -157,7 +183,7 @@ def load(run_root: Path, env: ContinuousLowLevel, env_steps: int | None = None) 
     record = by_steps[max(by_steps) if env_steps is None else env_steps]
     folder = policy_dir(run_root, record["env_steps"])
     try:
-        config = ppo_checkpoint.load_config(folder)
+        config = _network_config(folder / NETWORK_CONFIG)
         params = ppo_checkpoint.load(folder)
         network = brax_checkpoint.get_network(config, ppo_networks.make_ppo_networks)
     except Exception as err:  # orbax and Brax raise many kinds for missing or damaged files
