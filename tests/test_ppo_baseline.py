@@ -251,7 +251,7 @@ def test_the_mean_action_is_brax_s_own_deterministic_policy(ppo_run, walk):
     brax_policy = brax_ppo_checkpoint.load_policy(policy_lib.policy_dir(ppo_run, 16))
     theirs, _ = brax_policy(jax.vmap(env.network_input)(obs), jax.random.PRNGKey(9))
     np.testing.assert_array_equal(ours, np.asarray(theirs))
-    assert ours.shape == (4, 15) and np.all(np.abs(ours) < 1.0)
+    assert ours.shape == (4, 15) and np.all(np.abs(ours) <= 1.0)  # tanh saturates to 1 in f32
 
 
 def test_compile_time_is_the_union_of_its_nested_spans(monkeypatch):
