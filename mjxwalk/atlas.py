@@ -181,8 +181,13 @@ def load_model(contacts: ContactSet = "full", visual: bool = True) -> mujoco.MjM
     return load_spec(contacts=contacts, visual=visual).compile()
 
 
-def load_mjx_model(contacts: ContactSet = "full", impl: str | None = None):
+def load_mjx_model(contacts: ContactSet = "full", impl: str = "jax"):
     """Compiles the scene without visual geoms and puts it on the default JAX device.
+
+    Args:
+      contacts: see ``load_spec``.
+      impl: the MJX implementation, ``"jax"`` or ``"warp"`` (``config.sim.impl``). Always
+        given: left to MJX, the choice would follow its environment variables on a GPU.
 
     Returns:
       ``(mj_model, mjx_model)``: the host model the MJX one was built from, and the MJX model.

@@ -67,28 +67,52 @@ def perturbed_stand(
         key,
         jnp.float32(joint_noise),
         batch,
+        blank_data(mj_model, mjx_model, batch),
     )
 
 
-def jittered_state(mjx_model, qpos0, ctrl0, qpos_adr, joint_range, key, joint_noise) -> mjx.Data:
+def blank_data(mj_model: mujoco.MjModel, mjx_model: mjx.Model, batch: int) -> mjx.Data | None:
+    """The empty state ``jittered_state`` starts from, for MJX-Warp; None for MJX-JAX.
+
+    MJX-JAX makes its data from the MJX model inside the traced program (``blank`` None keeps
+    that program as it always was). MJX-Warp makes it only from the host model, and its contact
+    and constraint buffers are sized here: MJX-Warp keeps one contact list for all ``batch``
+    copies together, so it gets room for every copy's contact slots, and each copy room for its
+    constraint rows, as many as MJX-JAX's fixed-size data has for the same model.
+    """
+    if mjx_model.impl != mjx.Impl.WARP:
+        return None
+    sizes = mjx.make_data(mj_model, impl="jax")._impl  # fixed-size: one slot per candidate pair
+    ncon, nefc = int(sizes.contact.dist.shape[0]), int(sizes.efc_J.shape[0])
+    return mjx.make_data(mj_model, impl="warp", naconmax=max(1, batch * ncon), njmax=max(1, nefc))
+
+
+def jittered_state(
+    mjx_model, qpos0, ctrl0, qpos_adr, joint_range, key, joint_noise, blank=None
+) -> mjx.Data:
     """One state: ``qpos0`` with the angles at ``qpos_adr`` jittered uniformly by up to
     ``joint_noise`` and clipped to ``joint_range`` (J, 2), controls ``ctrl0``, after
-    ``mjx.forward``. Unbatched and pure: the env's reset and ``jittered_batch`` share it."""
+    ``mjx.forward``, made from ``blank`` (``blank_data``) or, when None, from ``mjx_model``.
+    Unbatched and pure: the env's reset and ``jittered_batch`` share it."""
     noise = jax.random.uniform(key, (qpos_adr.shape[0],), minval=-1.0, maxval=1.0)
     angles = jnp.clip(qpos0[qpos_adr] + joint_noise * noise, joint_range[:, 0], joint_range[:, 1])
-    data = mjx.make_data(mjx_model).replace(qpos=qpos0.at[qpos_adr].set(angles), ctrl=ctrl0)
+    data = mjx.make_data(mjx_model) if blank is None else blank
+    data = data.replace(qpos=qpos0.at[qpos_adr].set(angles), ctrl=ctrl0)
     return physics_forward(mjx_model, data)
 
 
 @functools.partial(jax.jit, static_argnames=("batch",))
-def jittered_batch(mjx_model, qpos0, ctrl0, qpos_adr, joint_range, key, joint_noise, batch):
+def jittered_batch(
+    mjx_model, qpos0, ctrl0, qpos_adr, joint_range, key, joint_noise, batch, blank=None
+):
     """``batch`` independent ``jittered_state`` draws, with a leading batch axis.
 
     Model-agnostic: ``perturbed_stand`` calls it for Atlas, the benchmark for the MJX humanoid.
+    ``blank`` is ``blank_data(mj_model, mjx_model, batch)`` (None for MJX-JAX).
     """
     keys = jax.random.split(key, batch)
-    return jax.vmap(jittered_state, in_axes=(None, None, None, None, None, 0, None))(
-        mjx_model, qpos0, ctrl0, qpos_adr, joint_range, keys, joint_noise
+    return jax.vmap(jittered_state, in_axes=(None, None, None, None, None, 0, None, None))(
+        mjx_model, qpos0, ctrl0, qpos_adr, joint_range, keys, joint_noise, blank
     )
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from mjxwalk import sim_impl
 from mjxwalk.config.schema import Config, scene_timestep, whole_steps
 from mjxwalk.env import stepgen
 from mjxwalk.errors import ConfigError
@@ -46,7 +47,12 @@ class Plan:
 
 
 def resolve(config: Config, backend: str) -> Config:
-    """The config with every ``auto`` value fixed for ``backend`` (``jax.default_backend()``)."""
+    """The config with every ``auto`` value fixed for ``backend`` (``jax.default_backend()``).
+
+    Every command resolves its config here before it writes anything, so this is also where the
+    config meets the machine: ``sim.impl: warp`` without Warp or an NVIDIA GPU is refused.
+    """
+    sim_impl.check(config.sim.impl)
     if config.env.num_envs != "auto":
         return config
     env = dataclasses.replace(config.env, num_envs=AUTO_NUM_ENVS.get(backend, 16))

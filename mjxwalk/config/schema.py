@@ -14,6 +14,7 @@ from xml.etree import ElementTree
 
 from mjxwalk.atlas import CONTACT_SETS, SCENE_XML
 from mjxwalk.errors import ConfigError
+from mjxwalk.sim_impl import IMPLS
 
 PHASES = ("high_level", "mixed_level", "low_level")
 
@@ -24,12 +25,17 @@ class SimConfig:
 
     contacts: str = "full"  # "full" (feet and fall geometry), "feet" or "none"
     joint_noise: float = 0.02  # rad, half-width of the start-pose jitter
+    # The MJX implementation: "jax" (MJX's JAX code, any device) or "warp" (MJX-Warp, an NVIDIA
+    # GPU with warp-lang; mjxwalk.sim_impl checks that when the config meets its device).
+    impl: str = "jax"
 
     def validate(self, where: str) -> None:
         if self.contacts not in CONTACT_SETS:
             raise ConfigError(
                 f"{where}.contacts must be one of {list(CONTACT_SETS)}, got {self.contacts!r}"
             )
+        if self.impl not in IMPLS:
+            raise ConfigError(f"{where}.impl must be one of {list(IMPLS)}, got {self.impl!r}")
         if not 0.0 <= self.joint_noise <= 0.5:
             raise ConfigError(
                 f"{where}.joint_noise must be in [0, 0.5] rad, got {self.joint_noise}"

@@ -22,6 +22,7 @@ from mjxwalk import atlas as atlas_lib
 from mjxwalk import sim
 from mjxwalk.config import Config
 from mjxwalk.env import observe
+from mjxwalk.errors import ConfigError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,8 +75,18 @@ class Scene:
         mj_model: mujoco.MjModel | None = None,
         mjx_model: mjx.Model | None = None,
     ):
+        if config.sim.impl != "jax":
+            # MJX-JAX gives every candidate contact a fixed slot, which make_sensors maps to the
+            # feet once; MJX-Warp keeps one list of the contacts found, shared by all copies.
+            raise ConfigError(
+                f"config.sim.impl is {config.sim.impl!r}, but the Atlas envs run only on 'jax':"
+                " their foot sensing reads MJX-JAX's fixed contact slots"
+                " (benchmarks/physics.py --impl warp measures MJX-Warp's physics)"
+            )
         if mj_model is None or mjx_model is None:
-            mj_model, mjx_model = atlas_lib.load_mjx_model(contacts=config.sim.contacts)
+            mj_model, mjx_model = atlas_lib.load_mjx_model(
+                contacts=config.sim.contacts, impl=config.sim.impl
+            )
         self.config = config
         self.mj_model = mj_model
         self.mjx_model = mjx_model
