@@ -50,6 +50,12 @@ and inertias never change), for example ``feet+i2+ls4`` or ``full+feet4+fixed``:
   torsocap       the torso's collision box (4 plane contacts) becomes a capsule of the same
                  height (2); collision only, inertia unchanged
   nolimit        joint limits off (30 constraint rows fewer; the robot may bend past its range)
+  jax, warp      the MJX implementation of this row (default: --impl), so that one run sets
+                 MJX-Warp beside MJX-JAX: ``--variants full,full+warp``. MJX-Warp needs
+                 warp-lang (pip install "mujoco-mjx[warp]"); without it a warp row reports the
+                 error and the run goes on. MJX-Warp sizes its contact list for the whole batch
+                 (every copy's candidate contacts, as MJX-JAX's slots); fixed and unroll patch
+                 MJX-JAX's solver and are refused with it
 
 The standing check (``--stand-seconds S``) reruns the compiled rollout from a fresh jittered start
 for S simulated seconds at every batch up to ``--stand-max-batch`` and reports the fraction of
@@ -114,9 +120,10 @@ _INTEGRATORS = {
 _CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
 #: Modifiers that change how the program is built, not the model.
 LOOP_MODIFIERS = ("fixed", "unroll")
+IMPL_MODIFIERS = ("jax", "warp")
 #: Every modifier's syntax, for the parser and its error message.
 MODIFIER_RE = re.compile(
-    r"(i|ls)[1-9][0-9]*|cg|newton|tol0|fixed|unroll|euler|implicitfast|rk4|eulerdamp"
+    r"(i|ls)[1-9][0-9]*|cg|newton|tol0|fixed|unroll|jax|warp|euler|implicitfast|rk4|eulerdamp"
     r"|dt[0-9]+(\.[0-9]+)?|pyramidal|elliptic|condim[1346]|feet4|torsocap|nolimit"
 )
 _TOE_TIPS = ("toe_right", "toe_left")
@@ -139,8 +146,8 @@ def _apply_modifier(model: mujoco.MjModel, tables: atlas_lib.Atlas, mod: str) ->
         opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     elif mod == "tol0":
         opt.tolerance = 0.0
-    elif mod in LOOP_MODIFIERS:
-        pass  # a property of the program (loop_mode), not of the model
+    elif mod in LOOP_MODIFIERS or mod in IMPL_MODIFIERS:
+        pass  # a property of the program (loop_mode, impl_of), not of the model
     elif mod in _INTEGRATORS:
         opt.integrator = _INTEGRATORS[mod]
     elif mod == "eulerdamp":
@@ -202,6 +209,12 @@ def loop_mode(spec: str) -> str:
     return modes[-1] if modes else "while"
 
 
+def impl_of(spec: str, default: str) -> str:
+    """The MJX implementation of this variant: its last jax / warp modifier, else ``default``."""
+    impls = [m for m in spec.split("+")[1:] if m in IMPL_MODIFIERS]
+    return impls[-1] if impls else default
+
+
 def humanoid() -> tuple[mujoco.MjModel, np.ndarray, np.ndarray]:
     model = mujoco.MjModel.from_xml_path(str(atlas_lib.humanoid_xml()))
     return model, model.qpos0.copy(), np.zeros(model.nu)
@@ -217,11 +230,13 @@ class Job:
     ctrl0: np.ndarray
     batch: int
     loop: str = "while"
+    impl: str = "jax"
     pelvis_body: int = 1
     stand: bool = False
     row: dict = dataclasses.field(default_factory=dict)
     mjx_model: object = None
     init_args: tuple = ()
+    blank: object = None  # sim.blank_data: MJX-Warp's empty batch state (None for MJX-JAX)
     lowered: dict = dataclasses.field(default_factory=dict)
     compiled: dict = dataclasses.field(default_factory=dict)
 
@@ -256,14 +271,25 @@ def _while_loops(hlo_text: str) -> dict:
     }
 
 
-def lower(job: Job, steps: int, impl: str) -> None:
+def lower(job: Job, steps: int) -> None:
     """Traces the job's start-state and rollout programs (in this thread: tracing holds the GIL,
     and the solver-loop swap is process-wide)."""
     m = job.mj_model
     job.row.update(
-        model=job.label, batch=job.batch, nv=m.nv, ngeom=m.ngeom, dt=float(m.opt.timestep)
+        model=job.label,
+        batch=job.batch,
+        impl=job.impl,
+        nv=m.nv,
+        ngeom=m.ngeom,
+        dt=float(m.opt.timestep),
     )
-    job.mjx_model = mjx.put_model(m, impl=impl)
+    job.mjx_model = mjx.put_model(m, impl=job.impl)
+    if job.impl == "warp" and hasattr(job.mjx_model.opt._impl, "warn_overflow"):
+        # MuJoCo Warp prints a line from the kernel at every step whose solver stops at
+        # opt.iterations (the scene's 3 mostly do; MJX-JAX stops as silently), which would time
+        # the printing too
+        job.mjx_model = job.mjx_model.tree_replace({"opt._impl.warn_overflow": 0})
+    job.blank = sim.blank_data(m, job.mjx_model, job.batch)
     qpos_adr, ranges = _hinges(m)
     job.init_args = (
         job.mjx_model,
@@ -274,11 +300,13 @@ def lower(job: Job, steps: int, impl: str) -> None:
         jax.random.PRNGKey(0),
         jnp.float32(0.02),
     )
-    if impl == "jax":
+    if job.impl == "jax":
         probe = mjx.make_data(job.mjx_model)._impl
         job.row.update(ncon=int(probe.contact.dist.shape[0]), nefc=int(probe.efc_J.shape[0]))
+    else:
+        job.row.update(naconmax=int(job.blank._impl.naconmax), njmax=int(job.blank._impl.njmax))
     t0 = time.perf_counter()
-    job.lowered["init"] = sim.jittered_batch.lower(*job.init_args, job.batch)
+    job.lowered["init"] = sim.jittered_batch.lower(*job.init_args, job.batch, job.blank)
     data_shape = job.lowered["init"].out_info  # the batched Data's shapes, without a second trace
     with solver_loop(job.loop, m.opt.iterations) as replaced:
         job.lowered["run"] = _rollout_fn(job.loop).lower(
@@ -303,7 +331,7 @@ def compile_job(job: Job) -> None:
 def measure(job: Job, steps: int, repeats: int, stand_seconds: float, profile: Path | None):
     """Times the compiled rollout; then the standing check and the profile, if asked for."""
     row, init, run = job.row, job.compiled["init"], job.compiled["run"]
-    data = init(*job.init_args)
+    data = init(*job.init_args, job.blank)
     jax.block_until_ready(data)
     data, trace = run(job.mjx_model, data)  # warm-up
     jax.block_until_ready(trace)
@@ -337,7 +365,7 @@ def _stand_check(job: Job, steps: int, seconds: float) -> dict:
     """Steps a fresh start ``seconds`` of simulated time with the compiled rollout; which copies
     kept the pelvis up at every sample, and stayed finite."""
     chunks = math.ceil(seconds / (steps * job.row["dt"]))
-    data = job.compiled["init"](*job.init_args)
+    data = job.compiled["init"](*job.init_args, job.blank)
     lowest = np.full(job.batch, np.inf)
     finite = np.ones(job.batch, bool)
     t0 = time.perf_counter()
@@ -398,7 +426,12 @@ def parse_args(argv=None):
         "--variants", default="full", help=f"comma-separated, of {VARIANTS} (+modifiers)"
     )
     parser.add_argument("--no-humanoid", action="store_true", help="skip the MJX humanoid rows")
-    parser.add_argument("--impl", default="jax", choices=("jax", "warp"), help="MJX backend")
+    parser.add_argument(
+        "--impl",
+        default="jax",
+        choices=IMPL_MODIFIERS,
+        help="MJX implementation of every row without a jax / warp modifier (the humanoid's too)",
+    )
     parser.add_argument("--json", type=Path, help="also write the rows to this JSON file")
     parser.add_argument(
         "--compile-workers",
@@ -441,6 +474,8 @@ def parse_args(argv=None):
         for mod in modifiers:
             if not MODIFIER_RE.fullmatch(mod):
                 parser.error(f"unknown modifier {mod!r} in {variant!r} (see --help)")
+        if impl_of(variant, args.impl) == "warp" and loop_mode(variant) != "while":
+            parser.error(f"{variant!r}: fixed and unroll patch MJX-JAX's solver, not MJX-Warp's")
     return args
 
 
@@ -448,7 +483,7 @@ def jobs_for(args) -> list[Job]:
     jobs = []
     for batch in args.batch_sizes:
         if not args.no_humanoid:
-            jobs.append(Job("humanoid", *humanoid(), batch))
+            jobs.append(Job("humanoid", *humanoid(), batch, impl=args.impl))
         for name in args.variants:
             model, qpos0, ctrl0 = atlas_variant(name)
             jobs.append(
@@ -459,6 +494,7 @@ def jobs_for(args) -> list[Job]:
                     ctrl0,
                     batch,
                     loop=loop_mode(name),
+                    impl=impl_of(name, args.impl),
                     pelvis_body=atlas_lib.describe(model).pelvis_body,
                     stand=batch <= args.stand_max_batch,
                 )
@@ -491,7 +527,7 @@ def main(argv=None) -> int:
     live = set()  # ids: a Job holds arrays, so it cannot be compared with ==
     for job in jobs:  # tracing is serial (GIL); an unbuildable row ends that row, not the run
         try:
-            lower(job, args.steps, args.impl)
+            lower(job, args.steps)
             live.add(id(job))
         except Exception as err:
             job.row.setdefault("model", job.label)
