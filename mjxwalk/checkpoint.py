@@ -508,7 +508,7 @@ class _quiet_reads(contextlib.AbstractContextManager):  # noqa: N801 - used as a
     file); those are dropped inside the block. When one array fails to read, orbax stops
     waiting and closes its event loop while tensorstore is still reading the others; each of
     those reads then reports later, as an asyncio "Task exception was never retrieved" log
-    record, an unawaited-coroutine warning, or ``RuntimeError('Event loop is closed')`` through
+    record (or "Future exception ..." for a bare future), an unawaited-coroutine warning, or ``RuntimeError('Event loop is closed')`` through
     ``sys.unraisablehook``, some of them even before orbax re-raises. So the filters for those
     are installed before the read, and after a failure (``failed``) the abandoned reads are
     garbage-collected inside the block, where their reports are dropped; the asyncio filter and
@@ -541,13 +541,20 @@ class _quiet_reads(contextlib.AbstractContextManager):  # noqa: N801 - used as a
 
 
 class _AbandonedReadFilter(logging.Filter):
-    """Drops asyncio's "Task exception was never retrieved" records for tensorstore reads that
-    a failed restore abandoned (their errors carry a ``tensorstore_spec``); passes all else."""
+    """Drops asyncio's "Task exception was never retrieved" and "Future exception was never
+    retrieved" records (a read abandoned as a task or as a bare future) for tensorstore reads
+    that a failed restore abandoned (their errors carry a ``tensorstore_spec``); passes all
+    else."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         error = record.exc_info[1] if record.exc_info else None
-        abandoned = str(record.msg).startswith("Task exception was never retrieved")
-        return not (abandoned and error is not None and "tensorstore_spec" in str(error))
+        message = str(record.msg)
+        abandoned = message.startswith(_ABANDONED)
+        where = f"{error} {message}" if error is not None else message
+        return not (abandoned and "tensorstore_spec" in where)
+
+
+_ABANDONED = ("Task exception was never retrieved", "Future exception was never retrieved")
 
 
 def _silence_abandoned_reads() -> None:

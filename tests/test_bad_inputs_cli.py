@@ -292,13 +292,15 @@ def test_a_bad_process_count_in_the_environment_is_one_line(tmp_path, monkeypatc
 
 
 def _commands() -> list[str]:
-    """Every command in mjxwalk/: the modules that end in ``run_main(main, ...)``."""
+    """Every command in mjxwalk/, as ``python -m`` names it: the modules that call
+    ``run_main(main, ...)`` (``cli.py`` defines it)."""
     names = []
-    for path in sorted((REPO / "mjxwalk").glob("*.py")):
+    for path in sorted((REPO / "mjxwalk").rglob("*.py")):
         tree = ast.parse(path.read_text())
         calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
-        if any(getattr(c.func, "id", None) == "run_main" for c in calls):
-            names.append(path.stem)
+        if path.name != "cli.py" and any(getattr(c.func, "id", None) == "run_main" for c in calls):
+            module = path.relative_to(REPO).with_suffix("").as_posix().replace("/", ".")
+            names.append(module.removesuffix(".__main__"))
     return names
 
 
@@ -306,19 +308,35 @@ def test_every_seed_flag_of_every_command_takes_the_same_range_and_says_so():
     import importlib
 
     commands = _commands()
-    assert commands == ["demos", "evaluate", "train"]
+    assert commands == [
+        "mjxwalk.baselines.evaluate_ppo",
+        "mjxwalk.baselines.ppo",
+        "mjxwalk.config",
+        "mjxwalk.demos",
+        "mjxwalk.evaluate",
+        "mjxwalk.export",
+        "mjxwalk.train",
+    ]
     seeds = []
     for name in commands:
-        parser = importlib.import_module(f"mjxwalk.{name}").build_parser()
+        module = importlib.import_module(
+            name if name != "mjxwalk.config" else "mjxwalk.config.__main__"
+        )
+        parser = module.build_parser()
         for action in parser._actions:
             if "seed" in action.dest:
                 seeds.append((name, action.option_strings))
                 assert action.type is cli.seed, (name, action.option_strings)
                 assert SEED_RANGE in action.help, (name, action.help)
-    assert seeds == [("evaluate", ["--seed"])]
-    # the commands without a seed flag take config.seed, whose range --help states
-    for name in ("train", "demos"):
-        parser = importlib.import_module(f"mjxwalk.{name}").build_parser()
+    # the two trial commands share one --seed (cli.add_trial_flags); PPO's training takes one
+    assert seeds == [
+        ("mjxwalk.baselines.evaluate_ppo", ["--seed"]),
+        ("mjxwalk.baselines.ppo", ["--seed"]),
+        ("mjxwalk.evaluate", ["--seed"]),
+    ]
+    # the commands that train take config.seed, whose range --help states
+    for name in ("mjxwalk.train", "mjxwalk.demos"):
+        parser = importlib.import_module(name).build_parser()
         assert SEED_RANGE in parser.format_help().replace("\n", " "), name
     # the range's ends, exactly
     assert (cli.seed("0"), cli.seed(str(2**32 - 1))) == (0, 2**32 - 1)

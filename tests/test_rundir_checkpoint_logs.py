@@ -498,3 +498,22 @@ def test_second_ctrl_c_raises():
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(1)
+
+
+@pytest.mark.parametrize("kind", ["Task", "Future"])
+def test_the_reports_of_reads_a_failed_restore_abandoned_are_dropped_and_no_others(kind):
+    """asyncio reports an abandoned tensorstore read as a task or as a bare future; both are
+    dropped, while the same report of any other error, and any other record, pass."""
+    from mjxwalk.checkpoint import _AbandonedReadFilter
+
+    def record(message, error):
+        exc_info = (type(error), error, None) if error is not None else None
+        return logging.LogRecord("asyncio", logging.ERROR, __file__, 1, message, (), exc_info)
+
+    spec = ValueError("OUT_OF_RANGE: Error reading \"a/.zarray\" [tensorstore_spec='{}']")
+    never = f"{kind} exception was never retrieved\nfuture: <{kind} finished>"
+    keep = _AbandonedReadFilter().filter
+    assert keep(record(never, spec)) is False
+    assert keep(record(f"{never} exception={spec!r}", None)) is False  # no exc_info attached
+    assert keep(record(never, ValueError("a bug of ours"))) is True
+    assert keep(record("Executing <Task> took 0.2 seconds", spec)) is True

@@ -27,10 +27,14 @@ from mjxwalk.evaluate import add_trial_flags, check_args
 PROG = "mjxwalk.baselines.evaluate_ppo"
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+def build_parser() -> ArgumentParser:
     parser = ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
     add_trial_flags(parser)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    args = build_parser().parse_args(argv)
     args.plots, args.safe_mode = None, False  # the Q-learner's only
     return args
 

@@ -33,8 +33,9 @@ import dataclasses
 import math
 from collections.abc import Sequence
 
-from mjxwalk.cli import ArgumentParser, add_override_flag, run_main
+from mjxwalk.cli import ArgumentParser, add_override_flag, run_main, seed
 from mjxwalk.errors import UserError
+from mjxwalk.seeds import SEED_RANGE
 
 PROG = "mjxwalk.baselines.ppo"
 
@@ -56,7 +57,7 @@ def _minute_marks(text: str) -> tuple[float, ...]:
     return tuple(sorted(set(marks)))
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+def build_parser() -> ArgumentParser:
     parser = ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
     parser.add_argument("--config", required=True, metavar="FILE", help="a low-level config")
     parser.add_argument(
@@ -74,7 +75,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         metavar="M1,M2",
         help="also save the policy after the first epoch past each of these training minutes",
     )
-    parser.add_argument("--seed", type=int, help="the config's seed (default: the config's)")
+    parser.add_argument(
+        "--seed",
+        type=seed,
+        help=f"the run's seed, an integer in {SEED_RANGE} (default: the config's seed)",
+    )
     add_override_flag(
         parser, "override a value: ppo.KEY=VALUE for PPO, any other key the env config's"
     )
@@ -83,7 +88,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         action="store_true",
         help="start afresh in an existing --run-dir (the old one is renamed, never deleted)",
     )
-    return parser.parse_args(argv)
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    return build_parser().parse_args(argv)
 
 
 def load(args: argparse.Namespace, backend: str):
