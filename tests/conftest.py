@@ -19,6 +19,14 @@ from mjxwalk.jax_setup import CACHE_ENV, enable_compilation_cache
 REPO = Path(__file__).resolve().parent.parent
 TINY_CONFIG = REPO / "tests" / "data" / "tiny.yaml"
 
+#: XLA's CPU code generation at optimisation level 0 for the whole suite and every subprocess a
+#: test starts (they inherit the environment). Compiling the MJX programs is most of the suite's
+#: time on a 2-core machine with an empty cache, and level 0 halves the env step's compile; the
+#: programs then run about twice as slowly, which the tests' few envs and short horizons can
+#: afford. Set before JAX starts its CPU backend, which reads XLA_FLAGS once.
+TEST_XLA_FLAGS = "--xla_backend_optimization_level=0"
+os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAGS}".strip()
+
 _cache = enable_compilation_cache()
 os.environ[CACHE_ENV] = str(_cache)  # inherited by subprocesses
 os.environ["JAX_COMPILATION_CACHE_DIR"] = str(_cache)

@@ -129,7 +129,8 @@ def standing_trials(mj_model, mjx_model):
         n = state.steps.shape[0]
         return types.SimpleNamespace(action=jnp.full(n, keep), attempted=jnp.zeros(n, bool))
 
-    trainer = types.SimpleNamespace(env=env, act=act, space=types.SimpleNamespace(dtype=jnp.uint32))
+    space = types.SimpleNamespace(dtype=jnp.uint32, shape=())  # one code per trial
+    trainer = types.SimpleNamespace(env=env, act=act, space=space)
     max_steps = 30
     r = rollout.make_rollout(trainer, 2, max_steps, env.substeps, 1500.0, push_gap=(0.2, 0.3))
     return [

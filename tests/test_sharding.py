@@ -32,7 +32,7 @@ from mjxwalk import trainer as trainer_lib
 from mjxwalk.checkpoint import Checkpoints, restore_state
 from mjxwalk.metrics_log import read_jsonl
 
-from .conftest import REPO
+from .conftest import REPO, TEST_XLA_FLAGS
 from .testing_envs import PointEnv, toy_config
 
 WORKER = """
@@ -48,7 +48,8 @@ TOLERANCE = 1e-5
 
 def _env(devices: int) -> dict:
     env = dict(os.environ)
-    env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    # the suite's flags (tests/conftest.py) and the simulated devices
+    env["XLA_FLAGS"] = f"{TEST_XLA_FLAGS} --xla_force_host_platform_device_count={devices}"
     env["JAX_PLATFORMS"] = "cpu"
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
     return env
