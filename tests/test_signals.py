@@ -29,26 +29,10 @@ from mjxwalk.errors import UserError
 from mjxwalk.run_lock import LOCK_NAME, RunLock
 
 from .conftest import REPO
-from .testing_envs import PointEnv
+from .testing_envs import PointEnv, toy_config
 
-TOY = {
-    "phase": "high_level",
-    "seed": 0,
-    "env": {"num_envs": 8},
-    "agent": {"hidden": [16, 16], "learning_rate": 0.05, "acting_refresh": 2},
-    "train": {
-        "total_updates": 8,
-        "iterations_per_chunk": 2,
-        "updates_per_iteration": 2,
-        "minibatch": 16,
-        "replay_capacity": 64,
-        "min_replay": 8,
-        "checkpoint_every": 1,
-        "keep_checkpoints": 2,
-        "episodes_per_chunk": 8,
-    },
-    "steps": {"max_actions": 3},
-}
+#: The toy run (tests.testing_envs), keeping two checkpoints.
+TOY = toy_config(train={"keep_checkpoints": 2})
 #: Far longer than reaching the pause takes (about 10-35 s on a loaded 2-core CPU).
 TIMEOUT_S = 300
 IN_USE = re.compile(
