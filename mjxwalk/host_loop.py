@@ -52,9 +52,9 @@ def _stop_agreed(stop) -> bool:
 
 def train(cfg, run, resume: bool, make_env=None, stop=None) -> int:
     """The host loop. ``make_env(cfg)`` builds the env (the phase's own when None; the tests
-    pass a toy env). ``stop`` is the command's ``stopping.RunStop`` (a plain
-    ``metrics_log.StopSignal`` for the loop when None): the start-up's writes to the run folder
-    happen under its ``writing``, and its ``begin_training`` comes just before the first chunk."""
+    pass a toy env). ``stop`` is the command's ``stopping.RunStop`` (``stopping.LoopStop``, the
+    loop's stop requests alone, when None): the start-up's writes to the run folder happen under
+    its ``writing``, and its ``begin_training`` comes just before the first chunk."""
     stop = stop if stop is not None else stopping.LoopStop()
     enable_compilation_cache()
     t = cfg.train
