@@ -1,4 +1,4 @@
-"""What every benchmark script records about where it ran: the checkout's commit.
+"""What every benchmark script records about where it ran: the device, versions and commit.
 
 The scripts import it as ``benchmarks.common`` with the repository root on ``sys.path`` (each
 script puts it there, to import ``mjxwalk`` from the checkout too), never through each other's
@@ -25,3 +25,19 @@ def git_commit() -> str | None:
     except (OSError, subprocess.CalledProcessError):
         return None
     return commit + ("+dirty" if dirty else "")
+
+
+def run_header() -> dict:
+    """The device (``platform:kind``), jax and mujoco versions and commit a JSON header starts
+    with. JAX and MuJoCo are imported here, after the script has imported ``mjxwalk`` (which
+    imports ``mujoco.mjx`` first, without the Warp noise)."""
+    import jax
+    import mujoco
+
+    device = jax.devices()[0]
+    return {
+        "device": f"{device.platform}:{getattr(device, 'device_kind', '')}",
+        "jax": jax.__version__,
+        "mujoco": mujoco.__version__,
+        "commit": git_commit(),
+    }

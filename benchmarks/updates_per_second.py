@@ -55,10 +55,9 @@ import mjxwalk  # noqa: E402, F401  (first: it imports mujoco.mjx without the Wa
 # isort: split
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from benchmarks.common import git_commit  # noqa: E402
+from benchmarks.common import run_header  # noqa: E402
 from mjxwalk import atlas as atlas_lib  # noqa: E402
 from mjxwalk import config as config_lib  # noqa: E402
 from mjxwalk import sim  # noqa: E402
@@ -498,12 +497,8 @@ def main(argv=None) -> int:
         enable_compilation_cache()
     mj_model, mjx_model = atlas_lib.load_mjx_model(contacts=cfg.sim.contacts)
     env = LowLevelEnv(cfg, mj_model, mjx_model)
-    device = jax.devices()[0]
     header = {
-        "device": f"{device.platform}:{getattr(device, 'device_kind', '')}",
-        "jax": jax.__version__,
-        "mujoco": mujoco.__version__,
-        "commit": git_commit(),
+        **run_header(),
         "config": str(args.config),
         "overrides": args.overrides,
         "contacts": cfg.sim.contacts,

@@ -48,10 +48,9 @@ import mjxwalk  # noqa: E402, F401  (first: it imports mujoco.mjx without the Wa
 # isort: split
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from benchmarks.common import git_commit  # noqa: E402
+from benchmarks.common import run_header  # noqa: E402
 from mjxwalk import atlas as atlas_lib  # noqa: E402
 from mjxwalk import config as config_lib  # noqa: E402
 from mjxwalk.cli import add_override_flag, run_main  # noqa: E402
@@ -257,12 +256,8 @@ def main(argv=None) -> int:
     models = {c: atlas_lib.load_mjx_model(contacts=c) for c in contact_sets}
     # Built up front too: the env checks that the command period is whole physics steps.
     envs = {v: LowLevelEnv(c, *models[c.sim.contacts]) for v, c in configs.items()}
-    device = jax.devices()[0]
     header = {
-        "device": f"{device.platform}:{getattr(device, 'device_kind', '')}",
-        "jax": jax.__version__,
-        "mujoco": mujoco.__version__,
-        "commit": git_commit(),
+        **run_header(),
         "config": str(args.config),
         "overrides": args.overrides,
         "num_envs": args.num_envs,
