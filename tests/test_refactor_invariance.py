@@ -1,7 +1,7 @@
 """Training behaviour is pinned, and old checkpoints still restore for evaluation.
 
 Three chunks of the tiny config (``tests/data/tiny.yaml``, seed 0), trained through the CLI, must
-give parameters whose hash is ``PARAMS_SHA256``. A change that alters training by one bit fails
+give parameters whose hash is this machine type's entry of ``PINS``. A change that alters training by one bit fails
 here; a change meant to alter it updates the hash (``python -m tests.test_refactor_invariance``
 prints it) and says why.
 
@@ -13,11 +13,13 @@ kernels by the processor). Measured with this run on a 2-core Intel Xeon with AV
 0.9.2, scipy 1.17.1, OpenBLAS 0.3.30): unpinned 98e6acbb, ISA capped at AVX2 98e6acbb too (XLA
 keeps to 256-bit vectors by default), capped at AVX (no FMA) 504f3d85, AVX2 with the Haswell
 kernels (OpenBLAS picked its SkylakeX ones) 84ef261c, the same on one core as on two. So each pin
-changes bits that the other leaves alone. They need not be all there is: an AMD EPYC, unpinned
-(AVX2, and OpenBLAS's Zen kernels, which are its Haswell ones), gave 2476bcc1, not 84ef261c. So
-the test first runs ``tests.numerics_probe`` under the same pins and compares the hash only on a
-machine whose probe is ``PROBE_SHA256``, the pinning machine's; elsewhere it skips, saying why
-(as it does on a processor without AVX2 and FMA, which cannot run the pinned code).
+changes bits that the other leaves alone. They are not all there is: a 2-core AMD EPYC (AVX2 and
+FMA, no AVX-512; jax 0.9.2, mujoco 4.2.0) gives 2476bcc1 under the same pins, and unpinned too,
+although its ``tests.numerics_probe`` equals the Intel machine's. So the pin is a table
+(``PINS``), one hash per processor vendor and probe, each measured on such a machine; the test
+runs the probe under the same pins and compares the hash where the table has the machine's pair,
+and elsewhere skips, saying why (as it does on a processor without AVX2 and FMA, which cannot run
+the pinned code). A change that alters training by one bit fails on either machine type.
 
 ``tests/data/ckpt_0d0c3c6`` is a run folder as commit 0d0c3c6 wrote it (config and one lean
 checkpoint, no replay memory or env states); evaluation must still restore it, to the hash it
@@ -41,12 +43,24 @@ from mjxwalk import evaluation
 from .conftest import REPO, run_python, train_cli
 
 #: sha256 of the parameters after 3 chunks (12 updates) under ``PINNED_ENV``, computed by
-#: ``params_sha256``. Re-pinned for issue 34, when the run was first pinned to an instruction
-#: set and LAPACK kernels: the earlier hash, 743151fd (and 7d885e62 before issue 19's guard),
-#: was of whatever the machine that made it computed, and no other processor reproduced it.
-PARAMS_SHA256 = "84ef261c137dae80c4044a9dd1029e84ebb3db79618e6a968e7efed952cccacb"
-#: ``tests.numerics_probe`` under ``PINNED_ENV`` on the machine that made ``PARAMS_SHA256``.
-PROBE_SHA256 = "7c88f1300d9032da2cbf6fd509f98801ee07159bdfce299c762df29c1283e3b0"
+#: ``params_sha256``, by (processor vendor, ``tests.numerics_probe`` under ``PINNED_ENV``): the
+#: machine types that measured them. Re-pinned for issue 34, when the run was first pinned to an
+#: instruction set and LAPACK kernels: the earlier hash, 743151fd (and 7d885e62 before issue 19's
+#: guard), was of whatever the machine that made it computed, and no other processor reproduced
+#: it. ``python -m tests.test_refactor_invariance`` prints a machine's pair and hash.
+PINNED_PROBE = "7c88f1300d9032da2cbf6fd509f98801ee07159bdfce299c762df29c1283e3b0"
+PINS = {
+    # a 2-core Intel Xeon with AVX-512 ("Intel(R) Xeon(R) Processor @ 2.00GHz")
+    (
+        "GenuineIntel",
+        PINNED_PROBE,
+    ): "84ef261c137dae80c4044a9dd1029e84ebb3db79618e6a968e7efed952cccacb",
+    # a 2-core AMD EPYC with AVX2 and FMA, no AVX-512
+    (
+        "AuthenticAMD",
+        PINNED_PROBE,
+    ): "2476bcc1fc3bfdcc1969df9e97486c5344c399659906ee3f3663bde8327e3f40",
+}
 #: The environment of the pinned run and of the probe (it replaces any XLA_FLAGS of the caller,
 #: which could change the code too).
 PINNED_ENV = {"XLA_FLAGS": "--xla_cpu_max_isa=AVX2", "OPENBLAS_CORETYPE": "Haswell"}
@@ -70,35 +84,36 @@ FLAGS = (
 TIMEOUT_S = 1800
 
 
-def cpu_flags() -> set[str] | None:
-    """The processor's feature flags (``/proc/cpuinfo``), or None where they cannot be read."""
+def cpuinfo_field(name: str) -> str | None:
+    """The first ``name`` line of ``/proc/cpuinfo`` (``flags``, ``vendor_id``), or None where
+    it cannot be read."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
-                if line.startswith("flags"):
-                    return set(line.split(":", 1)[1].split())
+                key, sep, value = line.partition(":")
+                if sep and key.strip() == name:
+                    return value.strip()
     except OSError:
         pass
     return None
 
 
-def why_not_comparable() -> str | None:
-    """Why this machine's pinned run cannot be compared with the pin, or None when it can."""
+def pinned_hash() -> tuple[str | None, str | None]:
+    """This machine's pinned parameter hash (``PINS``), or None and why it has none."""
     if platform.machine().lower() not in ("x86_64", "amd64"):
-        return f"the pin is of x86-64 arithmetic; this machine is {platform.machine()}"
-    flags = cpu_flags()
-    if flags is not None and not {"avx2", "fma"} <= flags:
-        return "this processor lacks AVX2 or FMA, so it cannot run the pinned code"
+        return None, f"the pin is of x86-64 arithmetic; this machine is {platform.machine()}"
+    flags = cpuinfo_field("flags")
+    if flags is not None and not {"avx2", "fma"} <= set(flags.split()):
+        return None, "this processor lacks AVX2 or FMA, so it cannot run the pinned code"
     result = run_python("-m", "tests.numerics_probe", env=PINNED_ENV, timeout=TIMEOUT_S)
     assert result.returncode == 0, result.stderr[-3000:]
-    probe = result.stdout.split()[-1]
-    if probe != PROBE_SHA256:
-        return (
-            f"this machine's pinned float32 arithmetic differs from the pinning machine's"
-            f" (tests.numerics_probe {probe[:8]}, not {PROBE_SHA256[:8]}), so its training"
-            " cannot repeat the pinned run's bits"
+    machine = (cpuinfo_field("vendor_id"), result.stdout.split()[-1])
+    if machine not in PINS:
+        return None, (
+            f"no pin was measured on a machine like this one (vendor {machine[0]},"
+            f" tests.numerics_probe {machine[1][:8]}), so its training cannot be compared"
         )
-    return None
+    return PINS[machine], None
 
 
 def params_sha256(params) -> str:
@@ -123,14 +138,14 @@ def train(run_dir: Path) -> None:
 
 
 def test_three_chunks_train_the_pinned_parameters(tmp_path):
-    reason = why_not_comparable()
-    if reason is not None:
+    expected, reason = pinned_hash()
+    if expected is None:
         pytest.skip(reason)
     run = tmp_path / "pinned"
     train(run)
     policy = restored(run)
     assert (policy.step, policy.updates) == (UPDATES, UPDATES)
-    assert params_sha256(policy.params) == PARAMS_SHA256
+    assert params_sha256(policy.params) == expected
 
 
 def test_a_checkpoint_of_0d0c3c6_restores_for_evaluation(tmp_path):
@@ -151,4 +166,8 @@ if __name__ == "__main__":
     policy = restored(out)
     digest = params_sha256(policy.params)
     probe = run_python("-m", "tests.numerics_probe", env=PINNED_ENV).stdout.split()[-1]
-    print(f"step {policy.step}, {policy.updates} updates, params sha256 {digest}, probe {probe}")
+    vendor = cpuinfo_field("vendor_id")
+    print(
+        f"step {policy.step}, {policy.updates} updates, params sha256 {digest},"
+        f" vendor {vendor}, probe {probe}"
+    )
