@@ -1,0 +1,103 @@
+phase: low_level
+seed: 0
+env:
+  num_envs: 4096
+  control_hz: 50.0
+  step_fraction: 0.1
+  command_base: stand
+  keep_target: hold
+  history: 4
+  episode_seconds: 30.0
+  goal_square: 12.0
+  goal_min_distance: 1.0
+  goal_radius: 0.5
+  fall_pelvis_z: 0.6
+  fall_tilt_deg: 60.0
+  contact_height: 0.005
+  contact_force: 1.0
+  goal_distance: 0.0
+  goal_terminal: false
+  on_goal: end
+  observation_frame: body
+reward:
+  time_start: 60.0
+  time_rate: 0.1
+  distance: 15.0
+  angle: 15.0
+  gradual: 15.0
+  stability: 15.0
+  joint_angle: 15.0
+  joint_torque: 15.0
+  angle_margin: 0.1
+  torque_margin: 0.2
+  scale: 0.25
+  progress: 150.0
+  progress_speed: 0.5
+  progress_facing: false
+sim:
+  contacts: full
+  joint_noise: 0.02
+  impl: jax
+agent:
+  hidden:
+  - 512
+  - 512
+  activation: relu
+  gamma: 0.99
+  l1: 0.0
+  l2: 0.0
+  optimizer: adam
+  learning_rate: 0.0003
+  grad_clip: 10.0
+  acting_refresh: 16
+  target_refresh: 200
+  value: factorised
+  layer_norm: true
+  double_q: true
+  n_step: 3
+train:
+  total_updates: 200000
+  mode: replay
+  iterations_per_chunk: 50
+  updates_per_iteration: 16
+  minibatch: 2048
+  replay_capacity: 1048576
+  min_replay: 65536
+  epsilon_start: 0.5
+  epsilon_end: 0.05
+  epsilon_decay_updates: 20000
+  checkpoint_every: 20
+  keep_checkpoints: 3
+  save_replay: false
+  save_env_state: false
+  episodes_per_chunk: 1000
+  devices: auto
+  replay_groups: auto
+gait:
+  step_length: 0.2
+  step_height: 0.03
+  stance_width: 0.223
+  turn_deg: 10.0
+  turn_creep_deg: 1.2
+  shift: 1.2
+  lift: 0.2
+  swing: 0.4
+  place: 0.2
+  shift_back: 1.2
+steps:
+  max_actions: 300
+  angle_threshold_deg: 10.0
+  safe_mode: false
+  explorer: epsilon
+  anneal_iterations: 4
+  anneal_temperature_start: 1.0
+  anneal_temperature_end: 0.1
+  anneal_decay_updates: 20000
+shaping:
+  enabled: false
+  probability: 0.5
+  per: episode
+  mutation: 0.05
+  demos: 16
+  demo_actions: 12
+  demo_file: ''
