@@ -138,8 +138,13 @@ high)
     # configs/high_level.yaml on the GPU for TRAIN_S s (compile included), then, unless EVAL=0,
     # the 100-goal evaluation with full-length trials (the config's 300 actions) with the
     # safeguard and without. A run folder already there, or one from HIGH_TGZ (the high.tgz
-    # this stage wrote), is resumed; TRAIN_S=0 only evaluates it. To train and evaluate in two
-    # commands of under 10 minutes: TRAIN_S=540 EVAL=0, then TRAIN_S=0 with HIGH_TGZ.
+    # this stage wrote), is resumed; TRAIN_S=0 only evaluates it. EVAL_MODES picks the
+    # evaluations (default "safe plain"). On an H100, 100 full-length trials take about 2.1 s an
+    # action (63 s per 30 actions) after a 73-110 s compile: 300 actions take about 12 minutes,
+    # more than a 10-minute command, whenever a trial neither falls nor reaches its goal by then.
+    # So train in one command (TRAIN_S=540 EVAL=0) and evaluate one mode per command (TRAIN_S=0
+    # EVAL_MODES=safe EVAL_S=560 with HIGH_TGZ): that completes when every trial ends within
+    # about 210 actions; EXTRA_EVAL passes more flags to the evaluation.
     if [ -n "${HIGH_TGZ:-}" ]; then
         mkdir -p runs && tar xzf "$HIGH_TGZ" -C runs || exit 1
     fi
@@ -157,12 +162,13 @@ high)
         tar czf "$OUT/high.tgz" -C runs gpu-high
     fi
     if [ "${EVAL:-1}" = 1 ]; then
-        for mode in safe plain; do
+        for mode in ${EVAL_MODES:-safe plain}; do
             flag="" name=high_level_gpu_eval
             [ "$mode" = safe ] && flag="--safe-mode" name=high_level_gpu_eval_safe
             # shellcheck disable=SC2086
             timeout -k 20 "${EVAL_S:-270}" "$py" -m mjxwalk.evaluate --run-dir runs/gpu-high \
-                --episodes 100 --seed 0 $flag --json "$OUT/$name.json" > "$OUT/$name.log" 2>&1
+                --episodes 100 --seed 0 $flag ${EXTRA_EVAL:-} --json "$OUT/$name.json" \
+                > "$OUT/$name.log" 2>&1
             tail -n 3 "$OUT/$name.log"
         done
     fi

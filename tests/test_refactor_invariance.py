@@ -1,9 +1,9 @@
 """Training behaviour is pinned, and old checkpoints still restore for evaluation.
 
 Three chunks of the tiny config (``tests/data/tiny.yaml``, seed 0), trained through the CLI, must
-give parameters whose hash is this machine type's entry of ``PINS``. A change that alters training by one bit fails
-here; a change meant to alter it updates the hash (``python -m tests.test_refactor_invariance``
-prints it) and says why.
+give parameters whose hash is this machine type's entry of ``PINS``. A change that alters
+training by one bit fails here; a change meant to alter it updates the hashes (``python -m
+tests.test_refactor_invariance`` prints this machine's) and says why.
 
 The bits of a CPU run depend on the processor, not only on the code and the versions, so the run
 is pinned (``PINNED_ENV``): XLA's CPU code to AVX2 and FMA (``--xla_cpu_max_isa=AVX2``), and the
