@@ -49,17 +49,13 @@ from .conftest import REPO, run_python, train_cli
 #: guard), was of whatever the machine that made it computed, and no other processor reproduced
 #: it. ``python -m tests.test_refactor_invariance`` prints a machine's pair and hash.
 PINNED_PROBE = "7c88f1300d9032da2cbf6fd509f98801ee07159bdfce299c762df29c1283e3b0"
+#: a 2-core Intel Xeon with AVX-512 ("Intel(R) Xeon(R) Processor @ 2.00GHz")
+INTEL_XEON = ("GenuineIntel", PINNED_PROBE)
+#: a 2-core AMD EPYC with AVX2 and FMA, no AVX-512
+AMD_EPYC = ("AuthenticAMD", PINNED_PROBE)
 PINS = {
-    # a 2-core Intel Xeon with AVX-512 ("Intel(R) Xeon(R) Processor @ 2.00GHz")
-    (
-        "GenuineIntel",
-        PINNED_PROBE,
-    ): "84ef261c137dae80c4044a9dd1029e84ebb3db79618e6a968e7efed952cccacb",
-    # a 2-core AMD EPYC with AVX2 and FMA, no AVX-512
-    (
-        "AuthenticAMD",
-        PINNED_PROBE,
-    ): "2476bcc1fc3bfdcc1969df9e97486c5344c399659906ee3f3663bde8327e3f40",
+    INTEL_XEON: "84ef261c137dae80c4044a9dd1029e84ebb3db79618e6a968e7efed952cccacb",
+    AMD_EPYC: "2476bcc1fc3bfdcc1969df9e97486c5344c399659906ee3f3663bde8327e3f40",
 }
 #: The environment of the pinned run and of the probe (it replaces any XLA_FLAGS of the caller,
 #: which could change the code too).
@@ -98,6 +94,14 @@ def cpuinfo_field(name: str) -> str | None:
     return None
 
 
+def machine_type() -> tuple[str | None, str]:
+    """This machine's key in ``PINS``: its processor vendor and ``tests.numerics_probe`` under
+    ``PINNED_ENV``."""
+    result = run_python("-m", "tests.numerics_probe", env=PINNED_ENV, timeout=TIMEOUT_S)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return cpuinfo_field("vendor_id"), result.stdout.split()[-1]
+
+
 def pinned_hash() -> tuple[str | None, str | None]:
     """This machine's pinned parameter hash (``PINS``), or None and why it has none."""
     if platform.machine().lower() not in ("x86_64", "amd64"):
@@ -105,9 +109,7 @@ def pinned_hash() -> tuple[str | None, str | None]:
     flags = cpuinfo_field("flags")
     if flags is not None and not {"avx2", "fma"} <= set(flags.split()):
         return None, "this processor lacks AVX2 or FMA, so it cannot run the pinned code"
-    result = run_python("-m", "tests.numerics_probe", env=PINNED_ENV, timeout=TIMEOUT_S)
-    assert result.returncode == 0, result.stderr[-3000:]
-    machine = (cpuinfo_field("vendor_id"), result.stdout.split()[-1])
+    machine = machine_type()
     if machine not in PINS:
         return None, (
             f"no pin was measured on a machine like this one (vendor {machine[0]},"
@@ -165,8 +167,7 @@ if __name__ == "__main__":
     train(out)
     policy = restored(out)
     digest = params_sha256(policy.params)
-    probe = run_python("-m", "tests.numerics_probe", env=PINNED_ENV).stdout.split()[-1]
-    vendor = cpuinfo_field("vendor_id")
+    vendor, probe = machine_type()
     print(
         f"step {policy.step}, {policy.updates} updates, params sha256 {digest},"
         f" vendor {vendor}, probe {probe}"
