@@ -13,6 +13,7 @@
 #   resume    more high-level updates for RESUME_S s, from the train stage's run
 #   walk      configs/low_level_walk.yaml for TRAIN_S s (resumed from the tar WALK_TGZ names, if
 #             any), then 100 trials at 5 m
+#             (EVAL_GOAL m); EXPORT_ALL=1 also exports every kept checkpoint (curve.tgz)
 #   ablation  benchmarks/low_level_ablation.py, ROW_S s a row (ROWS picks them, in order: 0-10
 #             the ladder, 11-13 beyond); each row comes back as a run tar
 #   stress    benchmarks/stepgen_stress.py: N sequences of L random legal high-level actions per
@@ -191,9 +192,19 @@ walk)
     timeout -k 60 -s TERM "${TRAIN_S:-420}" "$py" -m mjxwalk.train $start --run-dir "$run" \
         ${EXTRA:-} > "$OUT/walk_train.log" 2>&1
     timeout -k 20 "${EVAL_S:-150}" "$py" -m mjxwalk.evaluate --run-dir "$run" --episodes 100 \
-        --seed 0 --goal-distance 5 --max-seconds "${EVAL_MAX_S:-30}" \
+        --seed 0 --goal-distance "${EVAL_GOAL:-5}" --max-seconds "${EVAL_MAX_S:-30}" \
         --json "$OUT/walk_eval${TAG:-}.json" > "$OUT/walk_eval${TAG:-}.log" 2>&1
     tail -n 3 "$OUT/walk_eval${TAG:-}.log"
+    if [ "${EXPORT_ALL:-0}" = 1 ]; then
+        # Every kept checkpoint as a parameters-only policy folder (about 1.5 MB each, against
+        # 10 MB a checkpoint), so that the CPU can evaluate the curve of goals against minutes.
+        mkdir -p /tmp/curve
+        for step in $(ls "$run/checkpoints"); do
+            "$py" -m mjxwalk.export --run-dir "$run" --step "$step" --out "/tmp/curve/step$step" \
+                --device "one GPU" --commit "$(git rev-parse --short HEAD)" > /dev/null || exit 1
+        done
+        tar czf "$OUT/curve.tgz" -C /tmp curve
+    fi
     # episodes.jsonl (about 30 MB after 8 minutes at 4,096 envs) stays behind; the rest is
     # written in 15 MB parts: cat walk.tgz.part* | tar xz -C runs
     tar czf /tmp/walk.tgz --exclude=episodes.jsonl -C "$(dirname "$run")" "$(basename "$run")"
