@@ -542,20 +542,20 @@ class _quiet_reads(contextlib.AbstractContextManager):  # noqa: N801 - used as a
 
 
 class _AbandonedReadFilter(logging.Filter):
-    """Drops asyncio's "Task exception was never retrieved" and "Future exception was never
-    retrieved" records (a read abandoned as a task or as a bare future) for tensorstore reads
-    that a failed restore abandoned (their errors carry a ``tensorstore_spec``); passes all
-    else."""
+    """Drops asyncio's "<class> exception was never retrieved" records (a read abandoned as a
+    task, a bare future or a ``gather``'s ``_GatheringFuture``: asyncio names the future's
+    class) for tensorstore reads that a failed restore abandoned (their errors carry a
+    ``tensorstore_spec``); passes all else."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         error = record.exc_info[1] if record.exc_info else None
         message = str(record.msg)
-        abandoned = message.startswith(_ABANDONED)
+        abandoned = _ABANDONED.match(message) is not None
         where = f"{error} {message}" if error is not None else message
         return not (abandoned and "tensorstore_spec" in where)
 
 
-_ABANDONED = ("Task exception was never retrieved", "Future exception was never retrieved")
+_ABANDONED = re.compile(r"\w+ exception was never retrieved")
 
 
 def _silence_abandoned_reads() -> None:

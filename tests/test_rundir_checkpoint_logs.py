@@ -500,10 +500,11 @@ def test_second_ctrl_c_raises():
             time.sleep(1)
 
 
-@pytest.mark.parametrize("kind", ["Task", "Future"])
+@pytest.mark.parametrize("kind", ["Task", "Future", "_GatheringFuture"])
 def test_the_reports_of_reads_a_failed_restore_abandoned_are_dropped_and_no_others(kind):
-    """asyncio reports an abandoned tensorstore read as a task or as a bare future; both are
-    dropped, while the same report of any other error, and any other record, pass."""
+    """asyncio reports an abandoned tensorstore read as a task, a bare future or a gather's
+    future (it names the future's class); all are dropped, while the same report of any other
+    error, and any other record, pass."""
     from mjxwalk.checkpoint import _AbandonedReadFilter
 
     def record(message, error):
