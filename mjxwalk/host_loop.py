@@ -50,26 +50,28 @@ def _stop_agreed(stop) -> bool:
     return bool(multihost_utils.broadcast_one_to_all(np.asarray(stop.requested)))
 
 
-def train(cfg, run, resume: bool, make_env=None, stop=None) -> int:
-    """The host loop. ``make_env(cfg)`` builds the env (the phase's own when None; the tests
-    pass a toy env). ``stop`` is the command's ``stopping.RunStop`` (``stopping.LoopStop``, the
-    loop's stop requests alone, when None): the start-up's writes to the run folder happen under
-    its ``writing``, and its ``begin_training`` comes just before the first chunk."""
+def train(trainer_: trainer.Trainer, run, resume: bool, stop=None) -> int:
+    """The host loop of ``trainer_`` (``mjxwalk.train.build_trainer``: the command's one env and
+    trainer, without shaping; the run's shaping is added here, since its demonstrations may be
+    recorded into the run folder). ``stop`` is the command's ``stopping.RunStop``
+    (``stopping.LoopStop``, the loop's stop requests alone, when None): the start-up's writes to
+    the run folder happen under its ``writing``, and its ``begin_training`` comes just before the
+    first chunk."""
     stop = stop if stop is not None else stopping.LoopStop()
     enable_compilation_cache()
+    cfg = trainer_.cfg
     t = cfg.train
     writer = parallel.is_writer()
     say = print if writer else (lambda *a, **k: None)
-    mesh = parallel.make_mesh(cfg)
+    devices = trainer_.plan.devices
     hosts = f" on {jax.process_count()} hosts" if jax.process_count() > 1 else ""
     say(
-        f"mjxwalk.train: phase {cfg.phase}, {cfg.env.num_envs} envs on {mesh.size}"
+        f"mjxwalk.train: phase {cfg.phase}, {cfg.env.num_envs} envs on {devices}"
         f" {jax.devices()[0].platform} device(s) ({jax.devices()[0].device_kind}){hosts},"
         f" run folder {run.root}"
     )
-    env = make_env(cfg) if make_env is not None else None
-    shaping = _shaping(cfg, run, env, say, stop) if cfg.shaping.enabled else None
-    trainer_ = trainer.make_train(cfg, env, mesh=mesh, shaping=shaping)
+    if cfg.shaping.enabled:
+        trainer_ = trainer_.with_shaping(_shaping(cfg, run, trainer_.env, say, stop))
     ckpts = None
     if writer:
         with stop.writing():
@@ -171,7 +173,7 @@ def _shaping(cfg, run, env, say, stop):
         demos = demo_set.load(path, cfg)
         say(f"shaping with the {len(demos.codes)} demonstrations of {path}")
     else:
-        demos = demo_set.build(cfg, say)
+        demos = demo_set.build(cfg, say, low=env)  # the run's own env records them
         if parallel.is_writer():
             with stop.writing():
                 demo_set.save(path, demos)

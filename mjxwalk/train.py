@@ -39,7 +39,7 @@ import jax
 from mjxwalk import config as config_lib
 from mjxwalk import parallel, paths, rundir, stopping
 from mjxwalk.cli import ArgumentParser, add_distributed_flags, add_override_flag, run_main
-from mjxwalk.config.schema import SEED_RANGE
+from mjxwalk.config.schema import SEED_RANGE, Config
 from mjxwalk.errors import UserError
 from mjxwalk.jax_setup import cache_dir
 from mjxwalk.run_lock import LOCK_NAME
@@ -109,11 +109,9 @@ def config_path(name: str) -> Path:
     return path
 
 
-def load_config(args: argparse.Namespace, backend: str, make_env=None, stop=None):
-    """The resolved config and the run folder (a ``rundir.Claim``: the folder's lock held), with
-    every check done before anything is written: the config, the run folder's permissions and
-    lock (at once), then whether the state fits in memory (``check_memory``, which traces the
-    trainer's init). ``stop`` (a ``stopping.RunStop``) learns how to undo the claim."""
+def load_config(args: argparse.Namespace, backend: str) -> Config:
+    """The resolved config of the command, with the checks that need nothing built: the config
+    itself, and for a writer the run folder's permissions. Nothing is written."""
     if not parallel.is_writer():
         # another process of a multi-host run: the same config, and no writes
         if not args.run_dir:
@@ -122,31 +120,41 @@ def load_config(args: argparse.Namespace, backend: str, make_env=None, stop=None
             cfg = config_lib.from_dict(rundir.saved_config(args.run_dir), args.overrides)
         else:
             cfg = config_lib.load(config_path(args.config), args.overrides)
-        cfg = config_lib.resolve(cfg, backend)
-        check_memory(cfg, make_env)
-        return cfg, rundir.Claim(rundir.RunDir(Path(args.run_dir)), None, resume=args.resume)
+        return config_lib.resolve(cfg, backend)
     if args.resume:
         if not args.run_dir:
             raise UserError("--resume needs --run-dir, the run folder to continue")
         rundir.check_writable(args.run_dir, resume=True)
         given = config_path(args.config) if args.config else None
-        cfg = rundir.resumed_config(args.run_dir, args.overrides, given, backend)
-        config_lib.derive(cfg, backend, parallel.device_count(cfg))  # the batch splits evenly
-        print(startup_line(), flush=True)
-        check_memory(cfg, make_env)
-        return cfg, _claim(stop, args.run_dir, resume=True, overwrite=False, cfg=cfg)
+        return rundir.resumed_config(args.run_dir, args.overrides, given, backend)
     if not args.config:
         raise UserError("--config is required (e.g. --config configs/low_level.yaml)")
     if jax.process_count() > 1 and not args.run_dir:
         raise UserError("a multi-host run needs --run-dir (the same on every process)")
     cfg = config_lib.resolve(config_lib.load(config_path(args.config), args.overrides), backend)
-    config_lib.derive(cfg, backend, parallel.device_count(cfg))  # the batch splits evenly
     _check_demo_file(cfg)
-    root = args.run_dir or rundir.default_run_dir(cfg.phase, cfg.seed)
-    rundir.check_writable(root, resume=False, overwrite=args.overwrite)
-    print(startup_line(), flush=True)  # the checks above take a moment, the rest minutes
-    check_memory(cfg, make_env)
-    return cfg, _claim(stop, root, resume=False, overwrite=args.overwrite, cfg=cfg)
+    rundir.check_writable(run_root(args, cfg), resume=False, overwrite=args.overwrite)
+    return cfg
+
+
+def run_root(args: argparse.Namespace, cfg: Config) -> Path:
+    """The run folder: ``--run-dir``, or the phase and seed's default under ``runs/``."""
+    return Path(args.run_dir or rundir.default_run_dir(cfg.phase, cfg.seed))
+
+
+def build_trainer(cfg: Config, make_env=None):
+    """The command's one env and one trainer (``make_env(cfg)``, the phase's own env when
+    None), sharded over the run's mesh: the memory check, init or restore, and the chunk all
+    use them, so the env is built and ``init`` traced once. Refuses a batch that does not split
+    over the devices, and a state that cannot fit in their memory (``check_memory``)."""
+    # imported only now: the trainer's modules make device arrays, and --help needs none of it
+    from mjxwalk import phases, trainer
+
+    mesh = parallel.make_mesh(cfg)
+    env = (make_env or phases.make_env)(cfg)
+    trainer_ = trainer.make_train(cfg, env, mesh=mesh)
+    check_memory(trainer_)
+    return trainer_
 
 
 def _claim(stop, root, *, resume: bool, overwrite: bool, cfg) -> rundir.Claim:
@@ -180,15 +188,13 @@ def startup_line() -> str:
     return f"mjxwalk.train: compiling the training chunk; {where}"
 
 
-def check_memory(cfg, make_env=None) -> None:
+def check_memory(trainer_) -> None:
     """Refuses a run whose state cannot fit in the devices' memory (``mjxwalk.memory``),
-    sized from the shapes of an unsharded trainer's init: nothing is compiled or allocated."""
-    # imported only now: the trainer's modules make device arrays, and --help needs none of it
-    from mjxwalk import memory, trainer
+    sized from the (global) shapes of the trainer's init: nothing is compiled or allocated."""
+    from mjxwalk import memory
 
-    env = make_env(cfg) if make_env is not None else None
-    abstract = trainer.make_train(cfg, env).abstract_state(jax.random.PRNGKey(cfg.seed))
-    memory.check_fits(abstract, jax.devices()[: parallel.device_count(cfg)])
+    abstract = trainer_.init_shapes(jax.random.PRNGKey(trainer_.cfg.seed))
+    memory.check_fits(abstract, jax.devices()[: trainer_.plan.devices])
 
 
 def _check_demo_file(cfg) -> None:
@@ -217,22 +223,19 @@ def _train(args: argparse.Namespace, make_env, stop: stopping.RunStop) -> int:
     # before anything touches a device: a multi-host run must join first
     parallel.initialize_distributed(args.coordinator, args.num_processes, args.process_id)
     # imported only now: its modules make device arrays, and --help needs none of it
-    from mjxwalk import host_loop, phases
+    from mjxwalk import host_loop
 
-    build = make_env or phases.make_env
-    envs = {}
-
-    def shared_env(cfg):
-        # one env for the memory check and the run: each build loads and converts the model,
-        # and tracing its reset again costs seconds
-        key = repr(cfg)
-        if key not in envs:
-            envs[key] = build(cfg)
-        return envs[key]
-
-    cfg, claim = load_config(args, jax.default_backend(), shared_env, stop)
+    cfg = load_config(args, jax.default_backend())
+    if parallel.is_writer():
+        print(startup_line(), flush=True)  # the checks above take a moment, the rest minutes
+    trainer_ = build_trainer(cfg, make_env)
+    if not parallel.is_writer():
+        run = rundir.RunDir(Path(args.run_dir))
+        return host_loop.train(trainer_, run, resume=args.resume, stop=stop)
+    root = args.run_dir if args.resume else run_root(args, cfg)
+    claim = _claim(stop, root, resume=args.resume, overwrite=args.overwrite, cfg=cfg)
     try:
-        return host_loop.train(cfg, claim.run, resume=args.resume, make_env=shared_env, stop=stop)
+        return host_loop.train(trainer_, claim.run, resume=args.resume, stop=stop)
     except BaseException:
         # an error before the first chunk (a checkpoint that cannot be restored, say) leaves
         # the folder as a stop then would: no new folder, a resumed one as it was

@@ -21,6 +21,7 @@ turns into means. Saving and restoring a ``TrainState`` is ``mjxwalk.checkpoint`
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import NamedTuple
 
@@ -35,7 +36,7 @@ from jax.sharding import PartitionSpec as P
 from mjxwalk import chunk_metrics, parallel, phases
 from mjxwalk.agent import factorised, loss, nstep, replay
 from mjxwalk.agent.network import QNetwork
-from mjxwalk.config import Config, derive
+from mjxwalk.config import Config, Plan, derive
 from mjxwalk.env.base import Env, TransitionCore
 
 
@@ -128,10 +129,6 @@ def u64_value(counter) -> int:
     return (high << 32) | low
 
 
-#: ``Trainer.init_shapes``'s results, per (config, env class, key type).
-_INIT_SHAPES: dict = {}
-
-
 class Trainer:
     """The pure functions of one training config (see the module docstring).
 
@@ -140,15 +137,18 @@ class Trainer:
     functions with ``jit_init`` and ``jit_chunk``. Without one, nothing is sharded.
     """
 
-    def __init__(self, cfg: Config, env=None, mesh=None, shaping=None):
+    def __init__(self, cfg: Config, env: Env, plan: Plan, mesh=None, shaping=None):
         if cfg.env.num_envs == "auto":
             raise ValueError("resolve the config (mjxwalk.config.resolve) before make_train")
+        if plan.devices != (1 if mesh is None else mesh.size):
+            raise ValueError(f"a plan for {plan.devices} devices, a mesh of {mesh}")
         self.cfg = cfg
         self.mesh = mesh
-        # the batch must split over the mesh's devices; one device without a mesh
-        self.plan = derive(cfg, jax.default_backend(), 1 if mesh is None else mesh.size)
-        self.groups = self.plan.replay_groups
-        self.env = env if env is not None else phases.make_env(cfg)
+        self.plan = plan
+        self.groups = plan.replay_groups
+        self.env = env
+        # init's shapes, per key type (``init_shapes``): traced once for the trainer's life
+        self._init_shapes: dict = {}
         phase = phases.of(cfg)
         a = cfg.agent
         self.space = phase.spaces[a.value]
@@ -209,27 +209,26 @@ class Trainer:
         )
 
     def init_shapes(self, key: jax.Array | None = None) -> TrainState:
-        """``jax.eval_shape`` of ``init``, traced once per process for each config, env class
-        and key type (``_INIT_SHAPES``): the (global) shapes depend on nothing else, and
-        tracing ``init`` (every env's reset, MJX's forward with it) costs seconds each time,
-        where a CLI start needs the shapes four times (the memory check, the checkpoint
-        template, and the layouts of ``init`` and ``chunk``)."""
+        """``jax.eval_shape`` of ``init``, traced once per key type: the (global) shapes depend
+        on nothing else, and tracing ``init`` (every env's reset, MJX's forward with it) costs
+        seconds each time, where a CLI start needs the shapes four times (the memory check, the
+        checkpoint template, and the layouts of ``init`` and ``chunk``)."""
         key = jax.random.PRNGKey(0) if key is None else key
-        env = type(self.env)
-        # envs of the package are the same for the same config; any other (a test's) is keyed
-        # by the object itself too
-        mine = None if env.__module__.startswith("mjxwalk.") else id(self.env)
-        cache_key = (
-            repr(self.cfg),
-            env.__module__,
-            env.__qualname__,
-            mine,
-            key.shape,
-            str(key.dtype),
-        )
-        if cache_key not in _INIT_SHAPES:
-            _INIT_SHAPES[cache_key] = jax.eval_shape(self.init, key)
-        return _INIT_SHAPES[cache_key]
+        cache_key = (key.shape, str(key.dtype))
+        if cache_key not in self._init_shapes:
+            self._init_shapes[cache_key] = jax.eval_shape(self.init, key)
+        return self._init_shapes[cache_key]
+
+    def with_shaping(self, shaping) -> Trainer:
+        """This trainer, shaping with ``shaping`` (``mjxwalk.shaping.explorer.Shaping``): the
+        same env, plan and (shared) init shapes, since shaping changes the chunk alone. The run
+        folder that holds the demonstrations is claimed after the memory check, which needs
+        the trainer, so shaping comes last."""
+        if not phases.of(self.cfg).shaping:
+            raise ValueError(f"phase {self.cfg.phase} takes no shaping (the low level does)")
+        shaped = copy.copy(self)
+        shaped.shaping = shaping
+        return shaped
 
     def abstract_state(self, key: jax.Array) -> TrainState:
         """``jax.eval_shape`` of ``init``, with each leaf's sharding when there is a mesh (the
@@ -545,10 +544,19 @@ class Trainer:
 
 
 def make_train(cfg: Config, env: Env | None = None, mesh=None, shaping=None) -> Trainer:
-    """The trainer of a resolved config (``mjxwalk.config.resolve``), sharded over ``mesh``
-    (``mjxwalk.parallel.make_mesh``) when one is given, shaping with ``shaping``
-    (``mjxwalk.shaping.explorer.Shaping``) when one is given."""
-    return Trainer(cfg, env, mesh, shaping)
+    """The trainer of a resolved config (``mjxwalk.config.resolve``) on ``env`` (the phase's
+    own, built here, when None), sharded over ``mesh`` (``mjxwalk.parallel.make_mesh``) when one
+    is given, shaping with ``shaping`` (``mjxwalk.shaping.explorer.Shaping``) when one is given.
+
+    The run's ``Plan`` is derived here, the one place outside ``mjxwalk.config`` that does, and
+    the trainer hands it on (``Trainer.plan``): a command builds one env and one trainer.
+
+    Raises:
+        ConfigError: The batch does not split over the mesh's devices.
+    """
+    plan = derive(cfg, jax.default_backend(), 1 if mesh is None else mesh.size)
+    env = env if env is not None else phases.make_env(cfg)
+    return Trainer(cfg, env, plan, mesh, shaping)
 
 
 def chunks_needed(trainer: Trainer, total_updates: int) -> int:
