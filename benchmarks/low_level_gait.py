@@ -237,7 +237,7 @@ def record(
     ``mjxwalk.evaluate`` compiles, so a persistent compilation cache serves both) one env step a
     call until every first episode has ended or ``max_steps``, keeping the CoM and the pelvis's
     and torso's poses before every step."""
-    trainer, env = policy.trainer, policy.trainer.env
+    trainer, env = policy.actor, policy.actor.env
     atlas = env.atlas
     every = render.frame_interval(env.substeps, env.dt)  # the evaluation's own rollout
     rollout = rollout_lib.make_rollout(trainer, trials, max_steps, every)
@@ -313,7 +313,7 @@ def main(argv=None) -> int:
     except UserError as err:
         print(f"low_level_gait.py: {err}", file=sys.stderr)
         return 2
-    env = policy.trainer.env
+    env = policy.actor.env
     max_steps = rollout_lib.eval_steps(args.max_seconds, env.max_steps * env.period, env.period)
     goals = f"{args.goal_distance:g} m away" if args.goal_distance else "as the run sets them"
     print(

@@ -7,19 +7,14 @@ back as a ``jax.Array`` on the default device and Python scalars as Python scala
 
 ``save_state``, ``restore_state`` and ``restore_policy`` apply it to the trainer's
 ``TrainState``: lean checkpoints (without the replay memory or the env states, as the config
-says), any device count on either side, and the parameters alone for evaluation;
+says), any device count on either side, and the parameters alone for evaluation (into the
+config's ``mjxwalk.policy.GreedyPolicy``, with no ``TrainState`` built);
 ``save_policy`` writes those alone (a shipped policy, ``mjxwalk.export``).
 """
 
 from __future__ import annotations
 
-import contextlib
-import dataclasses
-import gc
-import logging
 import re
-import sys
-import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,6 +25,7 @@ import orbax.checkpoint as ocp
 
 from mjxwalk import parallel
 from mjxwalk.errors import UserError
+from mjxwalk.orbax_quiet import quiet_absl, quiet_reads
 
 if TYPE_CHECKING:  # annotations only: the trainer imports this module
     from mjxwalk.config import Config
@@ -71,7 +67,7 @@ class Checkpoints:
             raise UserError(f"no checkpoints in {self.directory} (no such folder)")
         # orbax logs warnings on opening read-only, and on every step folder without its
         # metadata file (which restore reports in one line)
-        with _quiet_absl():
+        with quiet_absl():
             options = ocp.CheckpointManagerOptions(
                 max_to_keep=None if read_only else keep,
                 create=not read_only,
@@ -126,12 +122,12 @@ class Checkpoints:
 
     def latest_step(self) -> int | None:
         """The newest saved step, or None when there is none."""
-        with _quiet_absl():
+        with quiet_absl():
             return self._manager.latest_step()
 
     def all_steps(self) -> list[int]:
         """The saved steps, oldest first."""
-        with _quiet_absl():
+        with quiet_absl():
             return sorted(self._manager.all_steps())
 
     def stored_layout(self, step: int) -> Any:
@@ -147,7 +143,7 @@ class Checkpoints:
             raise UserError(
                 f"checkpoint step {step} not found in {self.directory} (available: {available})"
             )
-        with _quiet_reads() as quiet:
+        with quiet_reads() as quiet:
             try:
                 metadata = self._manager.item_metadata(step)
             except Exception as err:  # noqa: BLE001 - orbax raises bare Exception too
@@ -230,7 +226,7 @@ class Checkpoints:
             if not any((self.directory / str(step)).iterdir()):
                 return None, "its step folder is empty (a save that never finished)", True
             return None, f"its data folder {_ITEM}/ is missing", True
-        with _quiet_reads() as quiet:
+        with quiet_reads() as quiet:
             try:
                 # Comparing against the stored metadata first names the leaf that differs, and
                 # keeps orbax from starting reads it would abandon.
@@ -408,14 +404,24 @@ def save_policy(ckpts, step: int, policy: dict) -> None:
     ckpts.save(step, parallel.to_host(policy_tree(policy)))
 
 
-def restore_policy(ckpts, abstract: TrainState, step=None) -> TrainState:
-    """The ``POLICY_FIELDS`` of checkpoint ``step`` (the latest when None), shaped like
-    ``abstract``, the other fields None: what evaluation needs. A training checkpoint and a
-    policy checkpoint (``save_policy``) read alike: only these leaves are read, so a model
-    change that alters the env state's layout does not matter either."""
-    restored = ckpts.restore(_strip_empty(policy_tree(abstract)), step, partial=True)
-    gone = {f.name: None for f in dataclasses.fields(abstract) if f.name not in POLICY_FIELDS}
-    return abstract.replace(**gone, **restored)
+def restore_policy(ckpts, abstract_params: Any, step: int) -> dict:
+    """The ``POLICY_FIELDS`` of checkpoint ``step``: the parameters shaped like
+    ``abstract_params`` (the config's network, ``GreedyPolicy.abstract_params``: a checkpoint of
+    another network is refused), the counters as stored. What evaluation needs: a training
+    checkpoint and a policy checkpoint (``save_policy``) read alike, and only these leaves are
+    read, so a model change that alters the env state's layout does not matter either."""
+    template = {"params": abstract_params, **COUNTERS}
+    return ckpts.restore(_strip_empty(template), step, partial=True)
+
+
+#: The counters among the ``POLICY_FIELDS``, as ``Trainer.init`` makes them (a (high, low)
+#: uint32 pair for each 64-bit count): ``restore_policy``'s template for them, which
+#: ``tests/test_policy.py`` keeps equal to the trainer's.
+COUNTERS = {
+    "updates": jax.ShapeDtypeStruct((), jnp.int32),
+    "env_steps": jax.ShapeDtypeStruct((2,), jnp.uint32),
+    "episodes": jax.ShapeDtypeStruct((2,), jnp.uint32),
+}
 
 
 # --- orbax helpers ---------------------------------------------------------------------------
@@ -487,98 +493,6 @@ def _layout_problem(stored: Any, template: Any, partial: bool = False) -> str | 
         return None
     more = f" (and {len(problems) - 1} more differences)" if len(problems) > 1 else ""
     return problems[0] + more
-
-
-@contextlib.contextmanager
-def _quiet_absl():
-    """Keeps absl's (orbax's) Python-logging records off stderr inside the block."""
-    logger = logging.getLogger("absl")
-    level = logger.level
-    logger.setLevel(logging.CRITICAL)
-    try:
-        yield
-    finally:
-        logger.setLevel(level)
-
-
-class _quiet_reads(contextlib.AbstractContextManager):  # noqa: N801 - used as a function
-    """Keeps a checkpoint read's noise off stderr: the user gets one line, or none.
-
-    Orbax logs warnings and errors through absl (e.g. for a step folder without its metadata
-    file); those are dropped inside the block. When one array fails to read, orbax stops
-    waiting and closes its event loop while tensorstore is still reading the others; each of
-    those reads then reports later, as an asyncio "Task exception was never retrieved" log
-    record (or "Future exception ..." for a bare future), an unawaited-coroutine warning, or
-    ``RuntimeError('Event loop is closed')`` through ``sys.unraisablehook``, some of them even
-    before orbax re-raises. So the filters for those are installed before the read, and after a
-    failure (``failed``) the abandoned reads are garbage-collected inside the block, where their
-    reports are dropped; the asyncio filter and the unraisable hook stay installed after it,
-    since a straggler may be freed later.
-    """
-
-    def __init__(self):
-        self._failed = False
-        self._absl = _quiet_absl()
-        self._warnings = warnings.catch_warnings()
-
-    def failed(self) -> None:
-        """Marks the read as failed: the block's end collects what it abandoned."""
-        self._failed = True
-
-    def __enter__(self) -> _quiet_reads:
-        _silence_abandoned_reads()
-        self._absl.__enter__()
-        self._warnings.__enter__()
-        warnings.filterwarnings("ignore", message="coroutine .* was never awaited")
-        return self
-
-    def __exit__(self, *exc_info) -> None:
-        try:
-            if self._failed:
-                gc.collect()
-        finally:
-            self._warnings.__exit__(*exc_info)
-            self._absl.__exit__(*exc_info)
-
-
-class _AbandonedReadFilter(logging.Filter):
-    """Drops asyncio's "<class> exception was never retrieved" records (a read abandoned as a
-    task, a bare future or a ``gather``'s ``_GatheringFuture``: asyncio names the future's
-    class) for tensorstore reads that a failed restore abandoned (their errors carry a
-    ``tensorstore_spec``); passes all else."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        error = record.exc_info[1] if record.exc_info else None
-        message = str(record.msg)
-        abandoned = _ABANDONED.match(message) is not None
-        where = f"{error} {message}" if error is not None else message
-        return not (abandoned and "tensorstore_spec" in where)
-
-
-_ABANDONED = re.compile(r"\w+ exception was never retrieved")
-
-
-def _silence_abandoned_reads() -> None:
-    """Installs, once, the asyncio log filter and the unraisable hook of ``_quiet_reads``.
-
-    The hook drops only ``RuntimeError('Event loop is closed')``; anything else still reaches
-    the previous hook.
-    """
-    asyncio_logger = logging.getLogger("asyncio")
-    if not any(isinstance(f, _AbandonedReadFilter) for f in asyncio_logger.filters):
-        asyncio_logger.addFilter(_AbandonedReadFilter())
-    previous = sys.unraisablehook
-    if getattr(previous, "_mjxwalk_silences_abandoned_reads", False):
-        return
-
-    def hook(unraisable: Any) -> None:
-        error = unraisable.exc_value
-        if isinstance(error, RuntimeError) and str(error) == "Event loop is closed":
-            return
-        previous(unraisable)
-
-    hook._mjxwalk_silences_abandoned_reads = True  # type: ignore[attr-defined]
-    sys.unraisablehook = hook
 
 
 def _abstract_leaf(leaf: Any) -> Any:

@@ -26,7 +26,7 @@ class Iteration(NamedTuple):
 
     learn: dict  # the iteration's update sums (``Trainer._learn``)
     env: Any  # the env states after the step (``mjxwalk.env.base.TransitionCore``)
-    acted: Any  # ``Trainer.act``'s choice (``mjxwalk.trainer.Acted``)
+    acted: Any  # ``Trainer.act``'s choice (``mjxwalk.policy.Acted``)
     valid: jax.Array  # bool: transitions that entered the memory (finite physics)
 
     @property

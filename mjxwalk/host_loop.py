@@ -1,12 +1,13 @@
 """The host loop around the jitted chunk: progress, metrics, checkpoints and signals.
 
-``train(cfg, run, resume)`` builds the trainer (``mjxwalk.trainer``), restores the run's latest
-checkpoint or initialises a fresh state, compiles the chunk once and then runs it until
-``train.total_updates``, Ctrl-C or SIGTERM. Between chunks it prints progress and writes
-``metrics.jsonl`` (``chunk_record``), ``episodes.jsonl``, TensorBoard events and, every
-``train.checkpoint_every`` chunks and at the end, an orbax checkpoint. In a multi-host run every
-process runs the loop in step and only process 0 writes (``mjxwalk.parallel.is_writer``).
-The command line (``python -m mjxwalk.train``) is ``mjxwalk.train``.
+``train(trainer, run, resume)`` takes the command's trainer (``mjxwalk.train.build_trainer``),
+restores the run's latest checkpoint or initialises a fresh state, compiles the chunk once and
+then runs it until ``train.total_updates``, Ctrl-C or SIGTERM. Between chunks it prints
+progress and writes ``metrics.jsonl`` (``chunk_record``), ``episodes.jsonl``, TensorBoard events
+and, every ``train.checkpoint_every`` chunks and at the end, an orbax checkpoint. In a
+multi-host run every process runs the loop in step and only process 0 writes
+(``mjxwalk.parallel.is_writer``). The command line (``python -m mjxwalk.train``) is
+``mjxwalk.train``.
 """
 
 from __future__ import annotations

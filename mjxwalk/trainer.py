@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import copy
 import math
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -34,10 +33,10 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from mjxwalk import chunk_metrics, parallel, phases
-from mjxwalk.agent import factorised, loss, nstep, replay
-from mjxwalk.agent.network import QNetwork
+from mjxwalk.agent import loss, nstep, replay
 from mjxwalk.config import Config, Plan, derive
 from mjxwalk.env.base import Env, TransitionCore
+from mjxwalk.policy import Acted, make_policy
 
 
 @struct.dataclass
@@ -51,17 +50,6 @@ class Transition:
     # () float32, the bootstrap factor of an n-step transition (``agent.n_step`` > 1; it then
     # replaces gamma * (1 - terminal)); None for the one-step transitions of Eq. 6
     discount: jax.Array | None = None
-
-
-class Acted(NamedTuple):
-    """``Trainer.act``'s choice for a batch of envs, and where it came from."""
-
-    action: jax.Array
-    explored: jax.Array  # bool: not the greedy action, by the explorer's or shaping's choice
-    attempted: jax.Array  # bool: the safeguard judged the chosen action dangerous
-    shaped: jax.Array  # bool: a shaping demonstration's action (possibly mutated)
-    demo_match: jax.Array  # bool: on a shaped step, the greedy action equals the demonstration's
-    demo_joint_match: jax.Array  # float32: on a shaped step, the fraction of joints that agree
 
 
 @struct.dataclass
@@ -150,17 +138,12 @@ class Trainer:
         # init's shapes, per key type (``init_shapes``): traced once for the trainer's life
         self._init_shapes: dict = {}
         phase = phases.of(cfg)
-        a = cfg.agent
-        self.space = phase.spaces[a.value]
+        # the greedy choice and the safeguard, shared with evaluation (mjxwalk.policy)
+        self.policy = make_policy(cfg, env)
+        self.space = self.policy.space
+        self.network = self.policy.network
         self.num_envs = self.plan.num_envs
-        kind = factorised.FactorisedQNetwork if a.value == "factorised" else QNetwork
-        self.network = kind(
-            hidden=tuple(a.hidden), activation=a.activation, layer_norm=a.layer_norm
-        )
-        self.obs_scale = jnp.asarray(self.env.observation_scale())
-        self.obs_clip = self.env.observation_clip
         self.metric_names = tuple(self.env.reward_metrics)
-        self.safe_mode = cfg.steps.safe_mode
         self.optimizer = self._optimizer()
         self.explorer = phase.explorer(cfg, self.space)
         # mjxwalk.shaping.explorer.Shaping, or None: overrides the explorer's action when it fires
@@ -280,7 +263,7 @@ class Trainer:
             env_keys
         )
         dummy_obs = jnp.zeros(self.env.observation_size, jnp.float32)
-        params = self.network.init(net_key, dummy_obs, jnp.zeros(self.space.num_values))
+        params = self.policy.init_params(net_key)
         example = Transition(
             obs=dummy_obs,
             action=jnp.zeros((), self.space.dtype),
@@ -320,26 +303,11 @@ class Trainer:
 
     def q_values(self, params, obs: jax.Array, action_values: jax.Array) -> jax.Array:
         """Q(s, a) for a batch of raw observations and network action inputs."""
-        return jax.vmap(self.network.apply, in_axes=(None, 0, 0))(
-            params, self.network_input(obs), action_values
-        )
-
-    def network_input(self, obs: jax.Array) -> jax.Array:
-        """The raw state, scaled to O(1) and clipped: the env's ``observation_scale`` and
-        ``observation_clip``."""
-        return jnp.clip(obs * self.obs_scale, -self.obs_clip, self.obs_clip)
+        return self.policy.q_values(params, obs, action_values)
 
     def greedy(self, params, obs: jax.Array, key: jax.Array, allowed: jax.Array | None = None):
-        """The greedy action and its Q for a batch of raw observations (one key each); with a
-        batch of ``allowed`` masks (the safeguard's), the best allowed action."""
-        keys = jax.random.split(key, obs.shape[0])
-        if allowed is None:
-            return jax.vmap(self.space.greedy, in_axes=(None, None, 0, 0))(
-                self.network, params, self.network_input(obs), keys
-            )
-        return jax.vmap(self.space.greedy, in_axes=(None, None, 0, 0, 0))(
-            self.network, params, self.network_input(obs), keys, allowed
-        )
+        """The greedy action and its Q for a batch (``GreedyPolicy.greedy``)."""
+        return self.policy.greedy(params, obs, key, allowed)
 
     def act(self, params, env_state, key: jax.Array, updates: jax.Array, explore_on: bool = True):
         """Actions for a batch of envs: greedy, then the explorer, then the safeguard.
@@ -371,11 +339,7 @@ class Trainer:
             agree = self.shaping.agreement(greedy, demo)
             match = shaped & jnp.all(agree, axis=-1)
             joint_match = jnp.where(shaped, jnp.mean(agree, axis=-1, dtype=jnp.float32), 0.0)
-        attempted = jax.vmap(self.env.dangerous)(env_state, action)
-        if self.safe_mode:
-            allowed = jax.vmap(self.env.allowed)(env_state)
-            safe, _, _ = self.greedy(params, env_state.obs, act_key, allowed)
-            action = jnp.where(attempted, safe, action)
+        action, attempted = self.policy.safeguard(params, env_state, action, act_key)
         return Acted(action, explored, attempted, shaped, match, joint_match)
 
     def update_step(self, params, opt_state, target_params, batch: Transition, key: jax.Array):

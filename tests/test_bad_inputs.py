@@ -21,6 +21,7 @@ from mjxwalk import config as config_lib
 from mjxwalk.cli import run_main
 from mjxwalk.errors import ConfigError, UserError
 
+from .cli_checks import file_tree, run_cli
 from .conftest import TINY_CONFIG
 
 TINY_TEXT = TINY_CONFIG.read_text()
@@ -169,14 +170,6 @@ def test_from_dict_checks_finite_floats_and_the_seed():
 # --- the train CLI ------------------------------------------------------------------------------
 
 
-def _tree(root):
-    """Every path under ``root`` with its size and modification time."""
-    return {
-        p.relative_to(root).as_posix(): (p.is_dir(), p.stat().st_size, p.stat().st_mtime_ns)
-        for p in sorted(root.rglob("*"))
-    }
-
-
 def _bad_file(name: str, content: str | bytes):
     def make(tmp_path):
         path = tmp_path / name
@@ -288,7 +281,7 @@ def test_train_cli_bad_input_is_one_line_exit_2_and_leaves_nothing(
     argv = make_argv(tmp_path)
     if "--run-dir" not in argv:
         argv += ["--run-dir", str(tmp_path / "run")]
-    before = _tree(tmp_path)
+    before = file_tree(tmp_path)
     capsys.readouterr()
     with pytest.raises(SystemExit) as caught:
         run_main(lambda: train.main(argv), "mjxwalk.train")
@@ -298,7 +291,7 @@ def test_train_cli_bad_input_is_one_line_exit_2_and_leaves_nothing(
     assert len(lines) == 1, err
     assert lines[0].startswith("mjxwalk.train: error: " + message.format(tmp=tmp_path)), err
     assert "Traceback" not in err
-    assert _tree(tmp_path) == before
+    assert file_tree(tmp_path) == before
 
 
 def test_resume_with_overwrite_is_refused_by_the_argument_checks():
@@ -309,164 +302,10 @@ def test_resume_with_overwrite_is_refused_by_the_argument_checks():
     assert train.parse_args(["--resume", "--run-dir", "x"]).resume
 
 
-# --- every CLI: flags, paths, permissions, memory, checkpoints ----------------------------------
+# --- every CLI: flags, paths, permissions, memory ----------------------------------------------
 #
-# The cases below run train, evaluate and demos in this process, like the train cases above.
-# Those that read a checkpoint copy one tiny run folder (``saved_run``: checkpoints 2 and 4 of
-# the tiny config's state, zeros, written once) and damage the copy. Tracing the trainer's init
-# for the shapes costs seconds each time; ``shared_shapes`` lets every case of one config share
-# one trace. What each case checks (the restore, the error, the files) does not depend on it.
-
-
-def _cli(name: str):
-    import importlib
-
-    module = importlib.import_module(f"mjxwalk.{name}")
-    return module.main, f"mjxwalk.{name}"
-
-
-def _run_cli(name: str, argv: list[str], capsys, caplog) -> str:
-    """Runs ``mjxwalk.<name>`` on ``argv`` in-process; returns its one stderr line, having
-    checked exit 2, no traceback, and no warning or error log record (pytest takes those off
-    stderr, so they are checked here)."""
-    main, prog = _cli(name)
-    capsys.readouterr()
-    caplog.clear()
-    with pytest.raises(SystemExit) as caught:
-        run_main(lambda: main(argv), prog)
-    err = capsys.readouterr().err
-    assert caught.value.code == 2, err
-    assert "Traceback" not in err
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    noise = [(r.name, r.getMessage()[:200]) for r in caplog.records if r.levelno >= 30]
-    assert not noise, noise
-    assert lines[0].startswith(f"{prog}: error: "), err
-    return lines[0].removeprefix(f"{prog}: error: ")
-
-
-_SHAPES: dict = {}
-
-
-def _remembered_shapes(original):
-    """``Trainer.abstract_state`` (``original``) remembered per config, mesh size and key."""
-    import json
-
-    def remembered(self, key):
-        mesh = None if self.mesh is None else self.mesh.size
-        cache_key = (json.dumps(config_lib.to_dict(self.cfg), default=str), mesh, str(key))
-        if cache_key not in _SHAPES:
-            _SHAPES[cache_key] = original(self, key)
-        return _SHAPES[cache_key]
-
-    return remembered
-
-
-@pytest.fixture
-def shared_shapes(monkeypatch):
-    """Every case of one config shares one trace of the trainer's init."""
-    from mjxwalk import trainer
-
-    original = trainer.Trainer.abstract_state
-    monkeypatch.setattr(trainer.Trainer, "abstract_state", _remembered_shapes(original))
-
-
-@pytest.fixture(scope="module")
-def saved_run(tmp_path_factory):
-    """A tiny run folder with checkpoints 2 and 4 (the tiny config's state, all zeros)."""
-    import jax
-    import jax.numpy as jnp
-
-    from mjxwalk import checkpoint, rundir, trainer
-
-    cfg = config_lib.resolve(config_lib.load(TINY_CONFIG), jax.default_backend())
-    run = rundir.prepare(
-        tmp_path_factory.mktemp("saved") / "run",
-        resume=False,
-        overwrite=False,
-        config_dict=config_lib.to_dict(cfg),
-    )
-    abstract = trainer.make_train(cfg).abstract_state(jax.random.PRNGKey(cfg.seed))
-
-    state = jax.tree.map(lambda leaf: jnp.zeros(leaf.shape, leaf.dtype), abstract)
-    with checkpoint.Checkpoints(run.checkpoints_dir, keep=3) as ckpts:
-        for step in (2, 4):
-            checkpoint.save_state(ckpts, state.replace(updates=jnp.int32(step)), cfg)
-    return run.root
-
-
-def _data_files(step_dir):
-    """The files of a step's OCDBT database that hold the arrays (``default/d/``)."""
-    files = sorted(p for p in (step_dir / "default" / "d").iterdir() if p.is_file())
-    assert files
-    return files
-
-
-def _truncate_data(step_dir):
-    for path in _data_files(step_dir):
-        path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
-
-
-def _garble(path, seed=0):
-    import numpy as np
-
-    size = path.stat().st_size
-    path.write_bytes(np.random.default_rng(seed).integers(0, 256, size, np.uint8).tobytes())
-
-
-def _garble_one(step_dir):
-    _garble(max(_data_files(step_dir), key=lambda p: p.stat().st_size))
-
-
-def _garble_all(step_dir):
-    for k, path in enumerate(_data_files(step_dir)):
-        _garble(path, k)
-
-
-def _empty_newer(step_dir):
-    (step_dir.parent / "6").mkdir()  # a save that never got past making its folder
-
-
-# (id, damage of checkpoints/4, the broken step, the reason's start)
-CHECKPOINT_CASES = [
-    ("truncated", _truncate_data, 4, "cannot be read (OUT_OF_RANGE: "),
-    ("one-garbled", _garble_one, 4, "cannot be read (DATA_LOSS: "),
-    ("all-garbled", _garble_all, 4, "cannot be read (DATA_LOSS: "),
-    ("empty-newer-step", _empty_newer, 6, "its step folder is empty"),
-]
-
-
-@pytest.mark.parametrize("command", ["evaluate", "train-resume"])
-@pytest.mark.parametrize(
-    ("damage", "broken", "reason"),
-    [case[1:] for case in CHECKPOINT_CASES],
-    ids=[case[0] for case in CHECKPOINT_CASES],
-)
-def test_an_unreadable_checkpoint_is_one_line_naming_the_newest_readable_one(
-    saved_run, shared_shapes, tmp_path, monkeypatch, capsys, caplog, command, damage, broken, reason
-):
-    import shutil
-
-    run = tmp_path / "run"
-    shutil.copytree(saved_run, run)
-    damage(run / "checkpoints" / "4")
-    monkeypatch.chdir(tmp_path)
-    before = _tree(tmp_path)
-    if command == "evaluate":
-        argv = ["--run-dir", str(run), "--episodes", "1"]
-        message = _run_cli("evaluate", argv, capsys, caplog)
-        readable = " (--step {older} reads it)"
-    else:
-        message = _run_cli("train", ["--resume", "--run-dir", str(run)], capsys, caplog)
-        readable = f": move {run / 'checkpoints' / str(broken)} out of the run folder to resume"
-    older = 4 if broken == 6 else 2
-    start = f"checkpoint {broken} in {run / 'checkpoints'} cannot be restored: "
-    assert message.startswith(start), message
-    assert reason in message, message
-    assert f"; the newest readable checkpoint is {older}{readable.format(older=older)}" in message
-    # readable: short but for the paths, and none of tensorstore's spec dump
-    assert len(message.replace(str(run), "RUN")) < 300 and "tensorstore_spec" not in message
-    assert _tree(tmp_path) == before
+# The cases below run train, evaluate and demos in this process, like the train cases above
+# (damaged checkpoints: tests/test_bad_checkpoints.py).
 
 
 def _make_file(tmp_path, name="a-file"):
@@ -640,10 +479,10 @@ def test_cli_bad_input_is_one_line_exit_2_and_leaves_nothing(
 ):
     monkeypatch.chdir(tmp_path)  # a default runs/ folder would be made here
     argv = make_argv(tmp_path)
-    before = _tree(tmp_path)
-    got = _run_cli(command, argv, capsys, caplog)
+    before = file_tree(tmp_path)
+    got = run_cli(command, argv, capsys, caplog)
     assert got.startswith(message.format(tmp=tmp_path)), got
-    assert _tree(tmp_path) == before
+    assert file_tree(tmp_path) == before
 
 
 def _read_only(*paths):
@@ -665,12 +504,12 @@ def test_a_run_folder_under_a_read_only_parent_is_refused_at_once(
     parent.mkdir()
     monkeypatch.setattr(rundir, "_writable", _read_only(parent))
     monkeypatch.chdir(tmp_path)
-    before = _tree(tmp_path)
+    before = file_tree(tmp_path)
     argv = ["--config", str(TINY_CONFIG), "--run-dir", str(parent / "runs" / "a")]
-    assert _run_cli("train", argv, capsys, caplog) == (
+    assert run_cli("train", argv, capsys, caplog) == (
         f"cannot write to the folder {parent}/runs/a: {parent} is read-only"
     )
-    assert _tree(tmp_path) == before
+    assert file_tree(tmp_path) == before
 
 
 @pytest.mark.parametrize("read_only", ["", "checkpoints", "metrics.jsonl"])
@@ -684,11 +523,11 @@ def test_resume_of_a_read_only_run_is_refused_at_once(
     (run / "config.yaml").write_text(TINY_TEXT)
     (run / "metrics.jsonl").write_text("")
     monkeypatch.setattr(rundir, "_writable", _read_only(run / read_only if read_only else run))
-    before = _tree(tmp_path)
-    message = _run_cli("train", ["--resume", "--run-dir", str(run)], capsys, caplog)
+    before = file_tree(tmp_path)
+    message = run_cli("train", ["--resume", "--run-dir", str(run)], capsys, caplog)
     what = f"its {read_only}" if read_only else "it"
     assert message == f"cannot write to the folder {run}: {what} is read-only"
-    assert _tree(tmp_path) == before
+    assert file_tree(tmp_path) == before
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
@@ -698,7 +537,7 @@ def test_a_chmod_read_only_parent_is_refused(tmp_path, monkeypatch, capsys, capl
     parent.chmod(0o555)
     try:
         argv = ["--config", str(TINY_CONFIG), "--run-dir", str(parent / "run")]
-        message = _run_cli("train", argv, capsys, caplog)
+        message = run_cli("train", argv, capsys, caplog)
     finally:
         parent.chmod(0o755)
     assert message == f"cannot write to the folder {parent}/run: {parent} is read-only"
@@ -708,12 +547,12 @@ def test_a_state_too_big_for_memory_is_refused_before_any_folder(
     tmp_path, monkeypatch, capsys, caplog
 ):
     monkeypatch.chdir(tmp_path)
-    before = _tree(tmp_path)
+    before = file_tree(tmp_path)
     argv = ["--config", str(TINY_CONFIG), "--set", "env.num_envs=1000000000"]
-    message = _run_cli("train", argv + ["--run-dir", str(tmp_path / "run")], capsys, caplog)
+    message = run_cli("train", argv + ["--run-dir", str(tmp_path / "run")], capsys, caplog)
     assert re.fullmatch(
         r"the run needs at least [\d.]+ TiB of memory for its state \(env [\d.]+ TiB, .*\), but"
         r" the host has [\d.]+ [KMGT]iB available; lower env\.num_envs or train\.replay_capacity",
         message,
     ), message
-    assert _tree(tmp_path) == before
+    assert file_tree(tmp_path) == before

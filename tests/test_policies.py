@@ -41,10 +41,10 @@ def test_shipped_policy_restores_and_starts_its_trials_as_its_json_records(folde
     policy = evaluation.load_policy(folder, cfg, None)
     assert (policy.step, policy.updates) == (report["checkpoint"], report["updates"])
 
-    env = policy.trainer.env
+    env = policy.actor.env
     max_steps = rollout_lib.eval_steps(SHORT_SECONDS, env.max_steps * env.period, env.period)
     every = render.frame_interval(env.substeps, env.dt)
-    rollout = rollout_lib.make_rollout(policy.trainer, TRIALS, max_steps, every)
+    rollout = rollout_lib.make_rollout(policy.actor, TRIALS, max_steps, every)
     key = jax.random.PRNGKey(report["seed"])
     rows = evaluation.trial_rows(
         rollout_lib.run_trials(rollout, policy.params, key, 0, max_steps), env.period

@@ -505,7 +505,7 @@ def test_the_reports_of_reads_a_failed_restore_abandoned_are_dropped_and_no_othe
     """asyncio reports an abandoned tensorstore read as a task, a bare future or a gather's
     future (it names the future's class); all are dropped, while the same report of any other
     error, and any other record, pass."""
-    from mjxwalk.checkpoint import _AbandonedReadFilter
+    from mjxwalk.orbax_quiet import AbandonedReadFilter
 
     def record(message, error):
         exc_info = (type(error), error, None) if error is not None else None
@@ -513,7 +513,7 @@ def test_the_reports_of_reads_a_failed_restore_abandoned_are_dropped_and_no_othe
 
     spec = ValueError("OUT_OF_RANGE: Error reading \"a/.zarray\" [tensorstore_spec='{}']")
     never = f"{kind} exception was never retrieved\nfuture: <{kind} finished>"
-    keep = _AbandonedReadFilter().filter
+    keep = AbandonedReadFilter().filter
     assert keep(record(never, spec)) is False
     assert keep(record(f"{never} exception={spec!r}", None)) is False  # no exc_info attached
     assert keep(record(never, ValueError("a bug of ours"))) is True

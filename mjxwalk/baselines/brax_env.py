@@ -10,7 +10,7 @@ every episode. Where it must differ from the Q-learner's env:
 
 - **State.** Brax's ``State``: ``pipeline_state`` is the low-level ``EnvState``, ``obs`` the
   state vector scaled to O(1) and clipped as the Q-learner's network sees it
-  (``Trainer.network_input``; Brax's running normalisation then applies on top), ``reward`` the
+  (``GreedyPolicy.network_input``; Brax's running normalisation then applies on top), ``reward`` the
   env's scaled reward, ``done`` 1.0 where the step ended an episode (terminal, truncated or
   invalid), as float32.
 - **Auto-reset.** The low-level env restarts a finished episode itself, with a fresh start pose

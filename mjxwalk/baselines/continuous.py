@@ -74,7 +74,7 @@ class ContinuousLowLevel:
 
     def network_input(self, obs: jax.Array) -> jax.Array:
         """The raw state scaled to O(1) and clipped, as the Q-learner's network sees it
-        (``Trainer.network_input``)."""
+        (``GreedyPolicy.network_input``)."""
         return jnp.clip(obs * self.obs_scale, -observe.OBS_CLIP, observe.OBS_CLIP)
 
     def reset(self, key: jax.Array) -> EnvState:

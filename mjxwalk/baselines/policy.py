@@ -33,7 +33,7 @@ from brax.training.agents.ppo import networks as ppo_networks
 from mjxwalk.baselines.continuous import ACTION_SIZE, ContinuousLowLevel
 from mjxwalk.baselines.settings import PPOSettings
 from mjxwalk.errors import UserError
-from mjxwalk.trainer import Acted
+from mjxwalk.policy import Acted
 
 POLICIES = "policies"
 POLICIES_LOG = "policies.jsonl"

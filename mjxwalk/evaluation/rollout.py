@@ -47,7 +47,7 @@ class Rollout:
 
 
 def make_rollout(
-    trainer,
+    actor,
     num_trials: int,
     max_steps: int,
     every: int,
@@ -73,7 +73,7 @@ def make_rollout(
     Raises:
         ValueError: pushes on an env whose command period is longer than a push.
     """
-    env = trainer.env
+    env = actor.env
     frames = env.substeps // every
     pushing = push_newtons > 0
     push_len = push_lib.push_steps(env.period) if pushing else 0
@@ -100,7 +100,7 @@ def make_rollout(
             "state": state,
             "outcome": outcome_of(state),
             "trace": jnp.zeros((max_steps, frames, nq), state.data.qpos.dtype),
-            "first_action": jnp.zeros((num_trials, *trainer.space.shape), trainer.space.dtype),
+            "first_action": jnp.zeros((num_trials, *actor.space.shape), actor.space.dtype),
             "act_key": act_key,
             "video_trial": video_trial,
             "goal": state.goal,
@@ -118,7 +118,7 @@ def make_rollout(
         def body(c):
             t, state = c["t"], c["state"]
             key = jax.random.fold_in(c["act_key"], t)
-            acted = trainer.act(params, state, key, t, explore_on=False)
+            acted = actor.act(params, state, key, t, explore_on=False)
             action, attempted = acted.action, acted.attempted
             if pushing:  # set for this step's sub-steps, cleared (zero force) between pushes
                 force = push_lib.force_at(c["pushes"], t, push_newtons, push_len)

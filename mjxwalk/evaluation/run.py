@@ -12,17 +12,18 @@ import argparse
 import dataclasses
 import stat
 from pathlib import Path
+from typing import Any
 
 import jax
 
-from mjxwalk import checkpoint, memory, paths, plots, render, rundir, trainer
+from mjxwalk import checkpoint, memory, paths, phases, plots, render, rundir
 from mjxwalk import config as config_lib
 from mjxwalk.errors import UserError
 from mjxwalk.evaluation import push as push_lib
 from mjxwalk.evaluation import report as report_lib
 from mjxwalk.evaluation import rollout as rollout_lib
 from mjxwalk.jax_setup import enable_compilation_cache
-from mjxwalk.trainer import Trainer
+from mjxwalk.policy import make_policy
 
 
 def load_config(run_dir: str | Path, backend: str):
@@ -53,10 +54,11 @@ def trial_config(cfg):
 
 @dataclasses.dataclass(frozen=True)
 class Policy:
-    """What a checkpoint gives the evaluation: the trainer of the run's config and the learned
-    parameters."""
+    """What a checkpoint gives the evaluation: the greedy policy of the run's config
+    (``mjxwalk.policy.GreedyPolicy``, or any object with its ``env``, ``space`` and ``act``)
+    and the learned parameters."""
 
-    trainer: Trainer
+    actor: Any
     params: dict
     step: int
     updates: int
@@ -64,7 +66,9 @@ class Policy:
 
 
 def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
-    """Restores checkpoint ``step`` (the latest when None) of a run into its config's state.
+    """Restores checkpoint ``step`` (the latest when None) of a run into its config's greedy
+    policy (``mjxwalk.policy.make_policy``) on ``env`` (the phase's own when None): the
+    parameters and counters alone, with no trainer, replay memory or optimiser built.
 
     Raises:
         UserError: No checkpoints, no such step, or a checkpoint that cannot be read into the
@@ -82,20 +86,20 @@ def load_policy(run_dir: str | Path, cfg, step: int | None, env=None) -> Policy:
                 f" (available: {', '.join(map(str, steps))})"
             )
         chosen = steps[-1] if step is None else step
+        env = env if env is not None else phases.make_env(cfg)
+        actor = make_policy(cfg, env)
         # Unsharded, on one device: a checkpoint holds whole arrays whatever the device count
-        # it was written with, so any run's restores here.
-        trainer_ = trainer.make_train(cfg, env)
-        abstract = trainer_.abstract_state(jax.random.PRNGKey(cfg.seed))  # no mesh: unsharded
-        # only the parameters and counters: no replay memory to read, and env states that a
-        # changed model (other contact slots, say) would no longer fit
-        state = checkpoint.restore_policy(ckpts, abstract, chosen)
-    per_env = memory.state_size(abstract).parts["env"] // int(cfg.env.num_envs)
+        # it was written with, so any run's restores here. Only the parameters and counters
+        # are read: no replay memory, and no env states, which a changed model (other contact
+        # slots, say) would no longer fit.
+        restored = checkpoint.restore_policy(ckpts, actor.abstract_params(), chosen)
+    one_env = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
     return Policy(
-        trainer=trainer_,
-        params=state.params,
+        actor=actor,
+        params=restored["params"],
         step=chosen,
-        updates=int(state.updates),
-        env_state_bytes=per_env,
+        updates=int(restored["updates"]),
+        env_state_bytes=sum(memory.leaf_bytes(x) for x in jax.tree.leaves(one_env)),
     )
 
 
@@ -176,11 +180,11 @@ def evaluate_policy(
     prog: str = "mjxwalk.evaluate",
     acting: str = "greedy policy",
 ) -> int:
-    """The trials of a restored ``policy`` (its trainer, or any object with the trainer's
-    ``env``, ``space`` and ``act``): the table, the summary and what the flags ask for.
+    """The trials of a restored ``policy`` (its ``actor``: the greedy policy, or any object
+    with its ``env``, ``space`` and ``act``): the table, the summary and what the flags ask for.
     ``mjxwalk.baselines.evaluate_ppo`` runs its policies through here too, so that both methods
     get the same trials and the same report. Returns the exit code."""
-    env = policy.trainer.env
+    env = policy.actor.env
     max_steps = rollout_lib.eval_steps(args.max_seconds, env.max_steps * env.period, env.period)
     every = render.frame_interval(env.substeps, env.dt)
     print(
@@ -196,7 +200,7 @@ def evaluate_policy(
     push_newtons = getattr(args, "push", 0.0) or 0.0
     try:
         rollout = rollout_lib.make_rollout(
-            policy.trainer, args.episodes, max_steps, every, push_newtons
+            policy.actor, args.episodes, max_steps, every, push_newtons
         )
     except ValueError as err:  # a push longer than the env's command period
         raise UserError(f"--push {push_newtons:g} N on phase {cfg.phase}: {err}") from None
