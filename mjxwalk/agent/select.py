@@ -141,18 +141,8 @@ def greedy_from_params(
     key: jax.Array,
     allowed: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """``greedy_joint_action`` for a ``QNetwork``: a random joint order from ``key``.
-
-    Args:
-        module: the network (its action input must be the 15 joint directions).
-        params: its variables.
-        obs: float (D,), one state.
-        key: PRNG key for the joint order.
-        allowed: optional bool (15, 3) mask (the safeguard), as ``greedy_joint_action_trace``.
-
-    Returns:
-        ``(code, values, q)`` as ``greedy_joint_action_in_order``.
-    """
+    """``greedy_from_params_in_order`` with the joint order drawn from ``key``
+    (``jax.random.permutation(key, 15)``), as ``greedy_joint_action`` draws it."""
     order = jax.random.permutation(key, actions.NUM_JOINTS)
     return greedy_from_params_in_order(module, params, obs, order, allowed)
 

@@ -40,7 +40,19 @@ from brax.envs.wrappers.training import VmapWrapper
 from mjxwalk.baselines.continuous import ACTION_SIZE, ContinuousLowLevel
 
 
-class BraxLowLevelEnv(brax_base.Env):
+class _LowLevelActions(brax_base.Env):
+    """What the two envs here share: the stand offsets as actions, on MJX."""
+
+    @property
+    def action_size(self) -> int:
+        return ACTION_SIZE
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+
+class BraxLowLevelEnv(_LowLevelActions):
     """``ContinuousLowLevel`` behind Brax's ``Env``: pure and unbatched, as Brax's envs are."""
 
     def __init__(self, env: ContinuousLowLevel):
@@ -78,16 +90,8 @@ class BraxLowLevelEnv(brax_base.Env):
     def observation_size(self) -> int:
         return self.env.observation_size
 
-    @property
-    def action_size(self) -> int:
-        return ACTION_SIZE
 
-    @property
-    def backend(self) -> str:
-        return "mjx"
-
-
-class IdleEvalEnv(brax_base.Env):
+class IdleEvalEnv(_LowLevelActions):
     """A stand-in for Brax's evaluation env, whose reset costs nothing to compile.
 
     Brax's trainer builds its evaluator, and resets the evaluator's env, even when it never
@@ -118,14 +122,6 @@ class IdleEvalEnv(brax_base.Env):
     @property
     def observation_size(self) -> int:
         return self._observation_size
-
-    @property
-    def action_size(self) -> int:
-        return ACTION_SIZE
-
-    @property
-    def backend(self) -> str:
-        return "mjx"
 
 
 def wrap_for_training(env, episode_length=None, action_repeat=1, randomization_fn=None):
