@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import sys
@@ -59,6 +60,17 @@ def seed(text: str) -> int:
         ) from None
     if not 0 <= value < SEED_LIMIT:
         raise argparse.ArgumentTypeError(f"must be an integer in {SEED_RANGE}, got {value}")
+    return value
+
+
+def minutes(text: str) -> float:
+    """The argparse type of every training budget in minutes: a positive, finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number of minutes, got {text!r}")
     return value
 
 

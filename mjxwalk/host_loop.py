@@ -43,21 +43,27 @@ class _Nowhere:
         return None
 
 
-def _stop_agreed(stop) -> bool:
-    """Whether to stop: this process's signal, or in a multi-host run process 0's, so that every
-    process leaves the loop after the same chunk."""
+def _agreed(flag: bool) -> bool:
+    """``flag`` as process 0 has it, in a multi-host run (every process leaves the loop after
+    the same chunk); this process's own otherwise."""
     if jax.process_count() == 1:
-        return stop.requested
-    return bool(multihost_utils.broadcast_one_to_all(np.asarray(stop.requested)))
+        return flag
+    return bool(multihost_utils.broadcast_one_to_all(np.asarray(flag)))
 
 
-def train(trainer_: trainer.Trainer, run, resume: bool, stop=None) -> int:
+def _stop_agreed(stop) -> bool:
+    """Whether to stop: this process's signal, or in a multi-host run process 0's."""
+    return _agreed(stop.requested)
+
+
+def train(trainer_: trainer.Trainer, run, resume: bool, stop=None, minutes=None) -> int:
     """The host loop of ``trainer_`` (``mjxwalk.train.build_trainer``: the command's one env and
     trainer, without shaping; the run's shaping is added here, since its demonstrations may be
     recorded into the run folder). ``stop`` is the command's ``stopping.RunStop``
     (``stopping.LoopStop``, the loop's stop requests alone, when None): the start-up's writes to
     the run folder happen under its ``writing``, and its ``begin_training`` comes just before the
-    first chunk."""
+    first chunk. ``minutes`` (``--minutes``) ends the run after the first chunk that brings the
+    chunks' own seconds in this command to that many minutes."""
     stop = stop if stop is not None else stopping.LoopStop()
     enable_compilation_cache()
     cfg = trainer_.cfg
@@ -109,13 +115,18 @@ def train(trainer_: trainer.Trainer, run, resume: bool, stop=None) -> int:
     else:
         metrics_file = episodes_file = board = progress_display = _Nowhere()
     chunks_done = stalled = 0
+    trained_s, budget_s = 0.0, None if minutes is None else 60.0 * minutes
+    over_budget = False
     with stop.training(), progress_display as progress:
         progress.compile_done(compile_s)
-        while int(state.updates) < t.total_updates and not _stop_agreed(stop):
+        while int(state.updates) < t.total_updates and not over_budget and not _stop_agreed(stop):
             tic = time.monotonic()
             state, out = chunk(state)
             jax.block_until_ready(state.updates)
             seconds = time.monotonic() - tic
+            trained_s += seconds
+            # process 0's clock decides, so that every process of a multi-host run stops alike
+            over_budget = budget_s is not None and _agreed(trained_s >= budget_s)
             chunks_done += 1
             record = chunk_record(trainer_, state, out, seconds)
             metrics_file.write(record)
@@ -148,8 +159,14 @@ def train(trainer_: trainer.Trainer, run, resume: bool, stop=None) -> int:
                 )
         board.flush()
         checkpoint.save_state(ckpts, state, cfg)
-    stopped = stop.requested or int(state.updates) < t.total_updates
-    why = "stop requested" if stopped else "budget reached"
+    if stop.requested:
+        why = "stop requested"
+    elif int(state.updates) >= t.total_updates:
+        why = "budget reached"
+    elif over_budget:
+        why = f"time budget reached ({trained_s / 60:.1f} of {minutes:g} min training)"
+    else:
+        why = "stop requested"  # by process 0 of a multi-host run
     say(
         f"{why}: {int(state.updates)} updates, {trainer.u64_value(state.env_steps)} env steps;"
         f" checkpoint {int(state.updates)} saved in {run.checkpoints_dir}"

@@ -38,7 +38,13 @@ import jax
 
 from mjxwalk import config as config_lib
 from mjxwalk import parallel, paths, rundir, stopping
-from mjxwalk.cli import ArgumentParser, add_distributed_flags, add_override_flag, run_main
+from mjxwalk.cli import (
+    ArgumentParser,
+    add_distributed_flags,
+    add_override_flag,
+    minutes,
+    run_main,
+)
 from mjxwalk.config.schema import SEED_RANGE, Config
 from mjxwalk.errors import UserError
 from mjxwalk.jax_setup import cache_dir
@@ -46,8 +52,8 @@ from mjxwalk.run_lock import LOCK_NAME
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 # argparse's own usage line would show --config as optional: it is required unless resuming.
-USAGE = """%(prog)s --config FILE [--set KEY=VALUE ...] [--run-dir DIR] [--overwrite]
-       %(prog)s --resume --run-dir DIR [--set KEY=VALUE ...] [--config FILE]"""
+USAGE = """%(prog)s --config FILE [--set KEY=VALUE ...] [--run-dir DIR] [--overwrite] [--minutes M]
+       %(prog)s --resume --run-dir DIR [--set KEY=VALUE ...] [--config FILE] [--minutes M]"""
 
 
 #: What --help says of stopping, the folder's lock and the seed.
@@ -83,6 +89,14 @@ def build_parser() -> ArgumentParser:
         "--overwrite",
         action="store_true",
         help="start afresh in an existing --run-dir (the old one is renamed, never deleted)",
+    )
+    parser.add_argument(
+        "--minutes",
+        type=minutes,
+        metavar="M",
+        help="stop after the first chunk that ends with M minutes of training done in this"
+        " command (the chunks' own time: compiling, logs and saves apart), saving a checkpoint;"
+        " train.total_updates still stops it first",
     )
     add_distributed_flags(parser)
     return parser
@@ -231,11 +245,13 @@ def _train(args: argparse.Namespace, make_env, stop: stopping.RunStop) -> int:
     trainer_ = build_trainer(cfg, make_env)
     if not parallel.is_writer():
         run = rundir.RunDir(Path(args.run_dir))
-        return host_loop.train(trainer_, run, resume=args.resume, stop=stop)
+        return host_loop.train(trainer_, run, resume=args.resume, stop=stop, minutes=args.minutes)
     root = args.run_dir if args.resume else run_root(args, cfg)
     claim = _claim(stop, root, resume=args.resume, overwrite=args.overwrite, cfg=cfg)
     try:
-        return host_loop.train(trainer_, claim.run, resume=args.resume, stop=stop)
+        return host_loop.train(
+            trainer_, claim.run, resume=args.resume, stop=stop, minutes=args.minutes
+        )
     except BaseException:
         # an error before the first chunk (a checkpoint that cannot be restored, say) leaves
         # the folder as a stop then would: no new folder, a resumed one as it was

@@ -264,6 +264,16 @@ CLI_CASES = [
         "config.agent.learning_rate must be > 0, got -1.0",
     ),
     ("resume-nothing", lambda tmp: ["--resume"], "cannot resume {tmp}/run: no such folder"),
+    (
+        "minutes-zero",
+        lambda tmp: ["--config", str(TINY_CONFIG), "--minutes", "0"],
+        "argument --minutes: must be a positive number of minutes, got '0'",
+    ),
+    (
+        "minutes-nan",
+        lambda tmp: ["--config", str(TINY_CONFIG), "--minutes", "nan"],
+        "argument --minutes: must be a positive number of minutes, got 'nan'",
+    ),
 ]
 
 

@@ -242,3 +242,26 @@ def test_the_lock_refuses_a_second_holder_and_frees_on_release(tmp_path):
     assert not second.created  # the file stays between holders
     second.remove()
     assert not (tmp_path / LOCK_NAME).exists()
+
+
+def test_minutes_ends_the_run_after_the_chunk_that_spends_them(tmp_path, capsys):
+    """``--minutes`` counts the chunks' own seconds: a budget far below one chunk's ends the
+    run after its first chunk, with a checkpoint of what it trained, before total_updates."""
+    run = tmp_path / "run"
+    argv = ["--config", str(_toy_config(tmp_path)), "--run-dir", str(run), "--minutes", "1e-6"]
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as caught:
+        run_main(lambda: train.main(argv, make_env=PointEnv), "mjxwalk.train")
+    out, err = capsys.readouterr()
+    assert caught.value.code == 0, err
+    last = out.splitlines()[-1]
+    match = re.fullmatch(
+        r"time budget reached \(0\.0 of 1e-06 min training\): (\d+) updates, (\d+) env steps;"
+        rf" checkpoint \1 saved in {re.escape(str(run / 'checkpoints'))}",
+        last,
+    )
+    assert match, last
+    # one chunk: 2 iterations of the 8 toy envs, short of the toy's 8 updates
+    assert int(match[2]) == 2 * TOY["env"]["num_envs"]
+    assert 0 < int(match[1]) < TOY["train"]["total_updates"]
+    assert [p.name for p in (run / "checkpoints").iterdir()] == [match[1]]

@@ -30,26 +30,18 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 from collections.abc import Sequence
 
-from mjxwalk.cli import ArgumentParser, add_override_flag, run_main, seed
+from mjxwalk.cli import ArgumentParser, add_override_flag, minutes, run_main, seed
 from mjxwalk.errors import UserError
 from mjxwalk.seeds import SEED_RANGE
 
 PROG = "mjxwalk.baselines.ppo"
 
 
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number of minutes, got {text}")
-    return value
-
-
 def _minute_marks(text: str) -> tuple[float, ...]:
     try:
-        marks = tuple(_positive_float(part) for part in text.split(",") if part.strip())
+        marks = tuple(minutes(part) for part in text.split(",") if part.strip())
     except (ValueError, argparse.ArgumentTypeError):
         raise argparse.ArgumentTypeError(
             f"must be positive minutes separated by commas, got {text!r}"
@@ -65,7 +57,7 @@ def build_parser() -> ArgumentParser:
     )
     parser.add_argument(
         "--minutes",
-        type=_positive_float,
+        type=minutes,
         help="training budget in wall-clock minutes, compile apart (default: ppo.num_timesteps)",
     )
     parser.add_argument(
