@@ -63,15 +63,23 @@ def seed(text: str) -> int:
     return value
 
 
-def minutes(text: str) -> float:
-    """The argparse type of every training budget in minutes: a positive, finite number."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number of minutes, got {text!r}")
-    return value
+def positive(unit: str):
+    """The argparse type of a positive, finite number of ``unit`` (its messages name it)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be a positive number of {unit}, got {text}")
+        return value
+
+    return parse
+
+
+#: The argparse type of every training budget in minutes (train and the PPO baseline).
+minutes = positive("minutes")
 
 
 def add_override_flag(parser, help_text: str = "override one config value (repeatable)") -> None:

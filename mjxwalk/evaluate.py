@@ -42,7 +42,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mjxwalk import paths
-from mjxwalk.cli import ArgumentParser, run_main, seed
+from mjxwalk.cli import ArgumentParser, positive, run_main, seed
 from mjxwalk.config.schema import GOAL_DISTANCE_MAX, SEED_RANGE
 from mjxwalk.errors import UserError
 
@@ -69,21 +69,6 @@ def _non_negative_int(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
     return value
-
-
-def _positive(unit: str):
-    """The argparse type of a positive, finite number of ``unit`` (its messages name it)."""
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
-        if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"must be a positive number of {unit}, got {text}")
-        return value
-
-    return parse
 
 
 def _non_negative_float(text: str) -> float:
@@ -137,12 +122,12 @@ def add_trial_flags(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--max-seconds",
-        type=_positive("seconds"),
+        type=positive("seconds"),
         help="cap on each trial's simulated time (default: the config's env.episode_seconds)",
     )
     parser.add_argument(
         "--goal-distance",
-        type=_positive("metres"),
+        type=positive("metres"),
         metavar="D",
         help="put every trial's goal exactly D m from its start, in a uniformly random direction;"
         f" beyond the run's goal radius, at most {GOAL_DISTANCE_MAX:g} m (default: the config's"

@@ -267,12 +267,12 @@ CLI_CASES = [
     (
         "minutes-zero",
         lambda tmp: ["--config", str(TINY_CONFIG), "--minutes", "0"],
-        "argument --minutes: must be a positive number of minutes, got '0'",
+        "argument --minutes: must be a positive number of minutes, got 0",
     ),
     (
         "minutes-nan",
         lambda tmp: ["--config", str(TINY_CONFIG), "--minutes", "nan"],
-        "argument --minutes: must be a positive number of minutes, got 'nan'",
+        "argument --minutes: must be a positive number of minutes, got nan",
     ),
 ]
 
