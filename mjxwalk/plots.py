@@ -94,6 +94,12 @@ def _window(n: int) -> int:
     return max(1, min(100, n // 10))
 
 
+def _running_mean_line(ax, trials: np.ndarray, values: np.ndarray, label: str) -> None:
+    """The running mean of ``values`` over a window of a tenth of them (at most 100)."""
+    w = _window(len(values))
+    ax.plot(trials, running_mean(values, w), c=MEAN_COLOUR, lw=1, label=f"{label} ({w})")
+
+
 def plot_trials(episodes: Sequence[dict], path: Path) -> Path:
     """Figure 14: actions before falling, and average reward, per trial."""
     fig, (top, bottom) = _new_figure(2)
@@ -111,26 +117,12 @@ def plot_trials(episodes: Sequence[dict], path: Path) -> Path:
                 label="did not fall (goal or time limit)",
             )
         if np.any(fell):
-            w = _window(int(np.sum(fell)))
-            top.plot(
-                s["trial"][fell],
-                running_mean(s["actions"][fell], w),
-                c=MEAN_COLOUR,
-                lw=1,
-                label=f"running mean of falls ({w})",
-            )
+            _running_mean_line(top, s["trial"][fell], s["actions"][fell], "running mean of falls")
         top.legend(loc="upper left", fontsize="small")
         ok = np.isfinite(s["reward_per_action"])
         bottom.scatter(s["trial"][ok], s["reward_per_action"][ok], s=8, c=OTHER_COLOUR)
         if np.any(ok):
-            w = _window(int(np.sum(ok)))
-            bottom.plot(
-                s["trial"][ok],
-                running_mean(s["reward_per_action"][ok], w),
-                c=MEAN_COLOUR,
-                lw=1,
-                label=f"running mean ({w})",
-            )
+            _running_mean_line(bottom, s["trial"][ok], s["reward_per_action"][ok], "running mean")
             bottom.legend(loc="upper left", fontsize="small")
     else:
         _no_data(top, "finished episode")
