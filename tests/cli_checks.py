@@ -11,11 +11,13 @@ from mjxwalk.cli import run_main
 
 
 def file_tree(root):
-    """Every path under ``root`` with its size and modification time."""
-    return {
-        p.relative_to(root).as_posix(): (p.is_dir(), p.stat().st_size, p.stat().st_mtime_ns)
-        for p in sorted(root.rglob("*"))
-    }
+    """Every path under ``root`` with its type, size and modification time (of a link itself:
+    some cases' links lead nowhere)."""
+    out = {}
+    for path in sorted(root.rglob("*")):
+        st = path.lstat()
+        out[path.relative_to(root).as_posix()] = (st.st_mode, st.st_size, st.st_mtime_ns)
+    return out
 
 
 def _cli(name: str):

@@ -17,20 +17,10 @@ import pytest
 from mjxwalk import cli
 from mjxwalk.config.schema import SEED_RANGE
 
+from .cli_checks import file_tree, run_cli
 from .conftest import REPO, TINY_CONFIG
-from .test_bad_inputs import _run_cli
 
 TINY_TEXT = TINY_CONFIG.read_text()
-
-
-def _tree(root):
-    """Every path under ``root`` with its type, size and modification time (of a link itself:
-    the cases' links lead nowhere)."""
-    out = {}
-    for path in sorted(root.rglob("*")):
-        st = path.lstat()
-        out[path.relative_to(root).as_posix()] = (st.st_mode, st.st_size, st.st_mtime_ns)
-    return out
 
 
 def _loop(tmp_path):
@@ -278,15 +268,15 @@ def test_bad_input_is_one_line_exit_2_and_leaves_nothing(
 ):
     monkeypatch.chdir(tmp_path)  # a default runs/ folder would be made here
     argv = make_argv(tmp_path)
-    before = _tree(tmp_path)
-    assert _run_cli(command, argv, capsys, caplog) == message.format(tmp=tmp_path)
-    assert _tree(tmp_path) == before
+    before = file_tree(tmp_path)
+    assert run_cli(command, argv, capsys, caplog) == message.format(tmp=tmp_path)
+    assert file_tree(tmp_path) == before
 
 
 def test_a_bad_process_count_in_the_environment_is_one_line(tmp_path, monkeypatch, capsys, caplog):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MJXWALK_NUM_PROCESSES", "two")
-    message = _run_cli("train", _train()(tmp_path), capsys, caplog)
+    message = run_cli("train", _train()(tmp_path), capsys, caplog)
     assert message == "$MJXWALK_NUM_PROCESSES must be an integer, got 'two'"
     assert list(tmp_path.iterdir()) == []
 

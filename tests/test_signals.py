@@ -28,6 +28,7 @@ from mjxwalk.cli import run_main
 from mjxwalk.errors import UserError
 from mjxwalk.run_lock import LOCK_NAME, RunLock
 
+from .cli_checks import file_tree
 from .conftest import REPO
 from .testing_envs import PointEnv, toy_config
 
@@ -104,13 +105,6 @@ def _in_process(argv: list[str], capsys) -> tuple[int, list[str]]:
     return caught.value.code, capsys.readouterr().err.splitlines()
 
 
-def _tree(root: Path) -> dict:
-    return {
-        p.relative_to(root).as_posix(): (p.is_dir(), p.stat().st_size, p.stat().st_mtime_ns)
-        for p in sorted(root.rglob("*"))
-    }
-
-
 def test_two_trainers_on_one_new_folder_one_is_refused_and_sigterm_leaves_no_folder(
     tmp_path, capsys
 ):
@@ -137,7 +131,7 @@ def test_two_trainers_on_one_new_folder_one_is_refused_and_sigterm_leaves_no_fol
     assert (run / LOCK_NAME).read_text() == f"{holder.proc.pid}\n"
 
     # --resume on the running one, a new run into it, --overwrite: refused, nothing changed
-    folder = _tree(run)
+    folder = file_tree(run)
     for argv in (
         ["--resume", "--run-dir", str(run)],
         ["--config", str(config), "--run-dir", str(run)],
@@ -147,7 +141,7 @@ def test_two_trainers_on_one_new_folder_one_is_refused_and_sigterm_leaves_no_fol
         assert code == 2, lines
         match = IN_USE.fullmatch(lines[0]) if len(lines) == 1 else None
         assert match and (match["run"], match["pid"]) == (str(run), str(holder.proc.pid)), lines
-        assert _tree(run) == folder
+        assert file_tree(run) == folder
 
     start = time.monotonic()
     holder.proc.send_signal(signal.SIGTERM)

@@ -15,8 +15,8 @@ from mjxwalk import config as config_lib
 from mjxwalk import sim, sim_impl
 from mjxwalk.cli import run_main
 
+from .cli_checks import file_tree
 from .conftest import REPO, TINY_CONFIG
-from .test_bad_inputs import _tree
 
 WARP_MISSING = (
     "mjxwalk.train: error: config.sim.impl is 'warp', but warp-lang is not installed"
@@ -50,13 +50,13 @@ def _train_error(tmp_path, monkeypatch, capsys, *overrides) -> str:
     monkeypatch.chdir(tmp_path)
     argv = ["--config", str(TINY_CONFIG), "--run-dir", str(tmp_path / "run")]
     argv += [a for o in overrides for a in ("--set", o)]
-    before = _tree(tmp_path)
+    before = file_tree(tmp_path)
     capsys.readouterr()
     with pytest.raises(SystemExit) as caught:
         run_main(lambda: train.main(argv), "mjxwalk.train")
     err = capsys.readouterr().err
     assert caught.value.code == 2, err
-    assert _tree(tmp_path) == before
+    assert file_tree(tmp_path) == before
     assert len(err.splitlines()) == 1, err
     return err.splitlines()[0]
 
