@@ -356,7 +356,11 @@ def test_the_trials_start_as_the_q_learners_and_act_with_the_mean_action(evaluat
     assert [t["goal"] for t in evaluated["trials"]] == np.asarray(carry["goal"]).tolist()
     np.testing.assert_allclose([t["start_distance"] for t in evaluated["trials"]], 5.0, atol=1e-5)
     first = np.asarray(restored.actor.mean_action(restored.params, carry["state"].obs))
-    assert [t["first_action"] for t in evaluated["trials"]] == first.tolist()
+    # float32 rounding apart: the rollout's program and this one fuse the network differently,
+    # and on some processors (a 2-core AMD EPYC) a few of the 15 x 4 values then differ in the
+    # last bit; a sampled action would differ by the policy's spread, about 0.5
+    recorded = np.asarray([t["first_action"] for t in evaluated["trials"]], np.float32)
+    np.testing.assert_allclose(recorded, first, rtol=1e-6, atol=1e-7)
     # a Q-learner's evaluation resets the same env from the same keys: the same starts
     assert env.reset.__func__ is continuous.ContinuousLowLevel.reset
     assert restored.actor.env.low.reset.__func__ is LowLevelEnv.reset

@@ -65,7 +65,7 @@ def test_safe_mode_replaces_each_dangerous_action_by_the_best_safe_one():
     q = jax.vmap(
         lambda o: jax.vmap(
             lambda a: safe.network.apply(
-                state.params, safe.network_input(o[None])[0], jax.nn.one_hot(a, 6)
+                state.params, safe.policy.network_input(o[None])[0], jax.nn.one_hot(a, 6)
             )
         )(jnp.arange(6))
     )(env.obs)
