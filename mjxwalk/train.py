@@ -1,7 +1,8 @@
 """``python -m mjxwalk.train --config configs/low_level.yaml``: train the paper's Q-learner.
 
-The command line of the training run: it validates the config and prepares the run folder
-(``load_config``: every check before anything is written), then hands both to the host loop
+The command line of the training run: it validates the config (``load_config``), builds the
+command's one env and trainer and checks that its state fits (``build_trainer``), all before
+anything is written, then claims the run folder and hands both to the host loop
 (``mjxwalk.host_loop``), which runs jitted chunks of ``mjxwalk.trainer`` and between them prints
 progress and writes ``metrics.jsonl``, ``episodes.jsonl``, TensorBoard events and orbax
 checkpoints. Reaching ``train.total_updates``, Ctrl-C or SIGTERM saves a checkpoint and exits 0;
