@@ -35,8 +35,8 @@ class quiet_reads(contextlib.AbstractContextManager):  # noqa: N801 - used as a 
     Orbax logs warnings and errors through absl (e.g. for a step folder without its metadata
     file); those are dropped inside the block. When one array fails to read, orbax stops
     waiting and closes its event loop while tensorstore is still reading the others; each of
-    those reads then reports later, as an asyncio "Task exception was never retrieved" log
-    record (or "Future exception ..." for a bare future), an unawaited-coroutine warning, or
+    those reads then reports later, as an asyncio "<class> exception was never retrieved" log
+    record (a task, a bare future or a ``gather``'s), an unawaited-coroutine warning, or
     ``RuntimeError('Event loop is closed')`` through ``sys.unraisablehook``, some of them even
     before orbax re-raises. So the filters for those are installed before the read, and after a
     failure (``failed``) the abandoned reads are garbage-collected inside the block, where their

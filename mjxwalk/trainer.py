@@ -147,9 +147,9 @@ class Trainer:
         self.optimizer = self._optimizer()
         self.explorer = phase.explorer(cfg, self.space)
         # mjxwalk.shaping.explorer.Shaping, or None: overrides the explorer's action when it fires
-        self.shaping = shaping
-        if shaping is not None and not phase.shaping:
-            raise ValueError(f"phase {cfg.phase} takes no shaping (the low level does)")
+        self.shaping = None
+        if shaping is not None:
+            self._shape_with(shaping)
         t = cfg.train
         self.updates_per_chunk_max = t.iterations_per_chunk * (
             self.num_envs if t.mode == "paper" else t.updates_per_iteration
@@ -207,11 +207,14 @@ class Trainer:
         same env, plan and (shared) init shapes, since shaping changes the chunk alone. The run
         folder that holds the demonstrations is claimed after the memory check, which needs
         the trainer, so shaping comes last."""
+        shaped = copy.copy(self)
+        shaped._shape_with(shaping)
+        return shaped
+
+    def _shape_with(self, shaping) -> None:
         if not phases.of(self.cfg).shaping:
             raise ValueError(f"phase {self.cfg.phase} takes no shaping (the low level does)")
-        shaped = copy.copy(self)
-        shaped.shaping = shaping
-        return shaped
+        self.shaping = shaping
 
     def abstract_state(self, key: jax.Array) -> TrainState:
         """``jax.eval_shape`` of ``init``, with each leaf's sharding when there is a mesh (the
