@@ -198,11 +198,16 @@ walk)
     if [ "${EXPORT_ALL:-0}" = 1 ]; then
         # Every kept checkpoint as a parameters-only policy folder (about 1.5 MB each, against
         # 10 MB a checkpoint), so that the CPU can evaluate the curve of goals against minutes.
-        mkdir -p /tmp/curve
-        for step in $(ls "$run/checkpoints"); do
-            "$py" -m mjxwalk.export --run-dir "$run" --step "$step" --out "/tmp/curve/step$step" \
-                --device "one GPU" --commit "$(git rev-parse --short HEAD)" > /dev/null || exit 1
-        done
+        # One process for them all: a process each would spend its start and imports again.
+        "$py" - "$run" /tmp/curve "$(git rev-parse --short HEAD)" <<'EOF3' || exit 1
+import os, sys
+from mjxwalk import export
+run, out, commit = sys.argv[1:4]
+steps = sorted((s for s in os.listdir(f"{run}/checkpoints") if s.isdigit()), key=int)
+for step in steps:
+    export.main(["--run-dir", run, "--step", step, "--out", f"{out}/step{step}",
+                 "--device", "one GPU", "--commit", commit])
+EOF3
         tar czf "$OUT/curve.tgz" -C /tmp curve
     fi
     # episodes.jsonl (about 30 MB after 8 minutes at 4,096 envs) stays behind; the rest is
