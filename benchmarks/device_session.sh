@@ -199,7 +199,7 @@ walk)
         # Every kept checkpoint as a parameters-only policy folder (about 1.5 MB each, against
         # 10 MB a checkpoint), so that the CPU can evaluate the curve of goals against minutes.
         # One process for them all: a process each would spend its start and imports again.
-        "$py" - "$run" /tmp/curve "$(git rev-parse --short HEAD)" <<'EOF3' || exit 1
+        "$py" - "$run" /tmp/curve "$(git rev-parse --short HEAD)" <<'EOF3' > /dev/null || exit 1
 import os, sys
 from mjxwalk import export
 run, out, commit = sys.argv[1:4]
