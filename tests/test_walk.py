@@ -4,6 +4,7 @@ distance, stand-offset commands, bootstrapping at the goal, and two chunks of tr
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import types
 from pathlib import Path
@@ -547,6 +548,55 @@ def test_body_frame_by_hand(walk_env):
     np.testing.assert_array_equal(world[observe.low_level_slices(4)["com"]], f.com)
     scale = observe.low_level_scale(walk_env.atlas.effort_limit, 4, "body")
     assert scale.shape == obs.shape and scale[slices["com"]].tolist() == [1.0] * 3
+
+
+# --- env.goal_sight ----------------------------------------------------------------------------
+
+
+def test_goal_sight_caps_the_goal_distance_the_state_sees(walk_env):
+    """A sight of 5 m: a goal 10 m away reads 5 m, one 3 m away 3 m; the bearing and every
+    other entry stay as they were, and the env's own state follows its config."""
+    from mjxwalk.env import observe
+    from mjxwalk.env.low_level import LowLevelEnv
+
+    state = jax.jit(walk_env.reset)(jax.random.PRNGKey(0))
+    f = walk_env.measure(state.data, state.goal)
+    history = jnp.zeros((4, 15))
+    where = observe.low_level_slices(4, "body")["goal_distance"]
+    for distance, seen in ((10.0, 5.0), (3.0, 3.0)):
+        far = f.replace(goal_distance=jnp.asarray(distance), goal_angle=jnp.asarray(0.7))
+        plain = observe.low_level_observation(far, history, "body")
+        sighted = observe.low_level_observation(far, history, "body", 5.0)
+        assert float(plain[where][0]) == distance and float(sighted[where][0]) == seen
+        rest = np.ones(plain.shape, bool)
+        rest[where] = False
+        np.testing.assert_array_equal(np.asarray(sighted)[rest], np.asarray(plain)[rest])
+    cfg = dataclasses.replace(
+        walk_env.config, env=dataclasses.replace(walk_env.config.env, goal_sight=5.0)
+    )
+    sighted_env = LowLevelEnv(cfg, walk_env.mj_model, walk_env.mjx_model)
+    far = f.replace(goal_distance=jnp.asarray(10.0))
+    assert float(sighted_env.observe(far, history)[where][0]) == 5.0
+    assert float(walk_env.observe(far, history)[where][0]) == 10.0
+
+
+def test_goal_sight_config():
+    assert config_lib.load(WALK).env.goal_sight == 0.0
+    assert config_lib.load(WALK, ["env.goal_sight=5"]).env.goal_sight == 5.0
+    with pytest.raises(ConfigError, match="goal_sight .0.5 m. must exceed goal_radius"):
+        config_lib.load(WALK, ["env.goal_sight=0.5"])
+    with pytest.raises(ConfigError, match="goal_sight must be in"):
+        config_lib.load(WALK, ["env.goal_sight=-1"])
+    with pytest.raises(ConfigError, match="goal_sight is for the low level only"):
+        config_lib.load(
+            WALK,
+            [
+                "env.goal_sight=5",
+                "phase=mixed_level",
+                "agent.value=greedy",
+                "env.observation_frame=world",
+            ],
+        )
 
 
 def test_body_frame_config():

@@ -132,6 +132,12 @@ class EnvConfig:
     # reading), so that the state does not change with where the robot is on the floor or which
     # way it faces. Low level only (``observe.in_body_frame``).
     observation_frame: str = "world"
+    # m: beyond the paper, the state sees a goal at most this far away, along its true bearing
+    # (0: as far as it is). The reward still pays the true approach. A policy trained on goals up
+    # to 8.5 m met a 10 m goal as a state it had hardly seen and fell in its first 5 m (RESULTS
+    # section 15); with a sight of 5 m, any farther goal reads as a 5 m goal until it is 5 m
+    # away. Low level only.
+    goal_sight: float = 0.0
 
     def validate(self, where: str) -> None:
         if self.num_envs != "auto" and (isinstance(self.num_envs, str) or self.num_envs < 1):
@@ -180,6 +186,12 @@ class EnvConfig:
             raise ConfigError(
                 f"{where}.observation_frame must be one of {list(OBSERVATION_FRAMES)},"
                 f" got {self.observation_frame!r}"
+            )
+        _check_range(where, "goal_sight", self.goal_sight, 0.0, GOAL_DISTANCE_MAX, " m")
+        if 0 < self.goal_sight <= self.goal_radius:
+            raise ConfigError(
+                f"{where}.goal_sight ({self.goal_sight} m) must exceed goal_radius"
+                f" ({self.goal_radius} m), or be 0 to see the goal as far as it is"
             )
         if self.on_goal == "next" and self.goal_terminal:
             raise ConfigError(
@@ -532,6 +544,10 @@ class Config:
             raise ConfigError(
                 f"{where}.env.observation_frame {self.env.observation_frame!r} is for the low"
                 f" level only (phase is {self.phase})"
+            )
+        if self.env.goal_sight > 0 and self.phase != "low_level":
+            raise ConfigError(
+                f"{where}.env.goal_sight is for the low level only (phase is {self.phase})"
             )
         if self.env.on_goal != "end" and self.phase != "low_level":
             raise ConfigError(

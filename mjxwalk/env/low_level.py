@@ -193,8 +193,12 @@ class LowLevelEnv(AtlasEnv):
 
     def observe(self, features: observe.Features, history: jax.Array) -> jax.Array:
         """The state vector of ``features`` and the action ``history``, its positions in
-        ``env.observation_frame`` (``observe.low_level_observation``)."""
-        return observe.low_level_observation(features, history, self.config.env.observation_frame)
+        ``env.observation_frame``, the goal seen at most ``env.goal_sight`` away
+        (``observe.low_level_observation``)."""
+        env = self.config.env
+        return observe.low_level_observation(
+            features, history, env.observation_frame, env.goal_sight
+        )
 
     def observation_scale(self) -> np.ndarray:
         """The per-entry scale to O(1) of the state vector (``observe.low_level_scale``)."""

@@ -271,11 +271,14 @@ def in_body_frame(f: Features) -> Features:
 
 
 def low_level_observation(
-    features: Features, action_history: jax.Array, frame: str = "world"
+    features: Features, action_history: jax.Array, frame: str = "world", goal_sight: float = 0.0
 ) -> jax.Array:
     """Packs the features and the (history, 15) past actions into the low-level state vector,
-    its positions in ``frame`` (``low_level_layout``)."""
+    its positions in ``frame`` (``low_level_layout``), the goal seen at most ``goal_sight`` m
+    away (0: as far as it is; ``env.goal_sight``)."""
     f = in_body_frame(features) if frame == "body" else features
+    if goal_sight > 0:
+        f = f.replace(goal_distance=jnp.minimum(f.goal_distance, goal_sight))
     base = (f.pelvis_xmat[2], f.base_vel) if frame == "body" else ()
     parts = (
         f.joint_pos,
