@@ -133,6 +133,13 @@ def add_trial_flags(parser: argparse.ArgumentParser) -> None:
         f" beyond the run's goal radius, at most {GOAL_DISTANCE_MAX:g} m (default: the config's"
         " goals, on its env.goal_square)",
     )
+    parser.add_argument(
+        "--goal-sight",
+        type=positive("metres"),
+        metavar="M",
+        help="low level: the state sees each goal at most M m away, along its bearing"
+        " (env.goal_sight; default: the config's)",
+    )
     parser.add_argument("--json", metavar="FILE", help="write the table and summary as JSON")
     parser.add_argument(
         "--video",

@@ -179,6 +179,18 @@ CASES = [
         "--goal-distance 5000 m is beyond the 1000 m that env.goal_distance allows",
     ),
     (
+        "goal-sight-zero",
+        "evaluate",
+        _evaluate("--goal-sight", "0"),
+        "argument --goal-sight: must be a positive number of metres, got 0 (see --help)",
+    ),
+    (
+        "goal-sight-within-the-goal-radius",
+        "evaluate",
+        _evaluate("--goal-sight", "0.25"),
+        "--goal-sight 0.25 m must exceed the run's goal radius (0.5 m)",
+    ),
+    (
         "max-seconds-inf",
         "evaluate",
         _evaluate("--max-seconds", "inf"),

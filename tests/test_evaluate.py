@@ -145,6 +145,7 @@ def test_table_summary_and_json_agree(evaluated):
     assert len(table) == 1 + EPISODES
     assert report["checkpoint"] == 8 and report["updates"] == 8 and report["seed"] == 0
     assert report["max_seconds"] == 3.0 and report["period_s"] == 0.5
+    assert report["goal_distance"] is None and report["goal_sight"] is None
     trials = report["trials"]
     assert [t["trial"] for t in trials] == list(range(EPISODES))
 

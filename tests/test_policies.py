@@ -38,6 +38,8 @@ def test_shipped_policy_restores_and_starts_its_trials_as_its_json_records(folde
         cfg = dataclasses.replace(cfg, steps=dataclasses.replace(cfg.steps, safe_mode=True))
     if report["goal_distance"]:
         cfg = evaluation.with_goal_distance(cfg, report["goal_distance"])
+    if report.get("goal_sight"):
+        cfg = evaluation.with_goal_sight(cfg, report["goal_sight"])
     policy = evaluation.load_policy(folder, cfg, None)
     assert (policy.step, policy.updates) == (report["checkpoint"], report["updates"])
 

@@ -79,6 +79,7 @@ REPORT_KEYS = {
     "period_s",
     "safe_mode",
     "goal_distance",
+    "goal_sight",
     "trials",
     "summary",
     "by_goal_bearing",

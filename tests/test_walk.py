@@ -580,6 +580,17 @@ def test_goal_sight_caps_the_goal_distance_the_state_sees(walk_env):
     assert float(walk_env.observe(far, history)[where][0]) == 10.0
 
 
+def test_goal_sight_flag(walk_env):
+    cfg = evaluation.with_goal_sight(walk_env.config, 5.0)
+    assert cfg.env.goal_sight == 5.0 and walk_env.config.env.goal_sight == 0.0
+    flags = types.SimpleNamespace(goal_distance=10.0, goal_sight=5.0)
+    both = evaluation.with_goal_flags(walk_env.config, flags)
+    assert (both.env.goal_distance, both.env.goal_sight) == (10.0, 5.0)
+    high = config_lib.load(REPO / "configs" / "high_level.yaml")
+    with pytest.raises(UserError, match="--goal-sight is for the low level only"):
+        evaluation.with_goal_sight(high, 5.0)
+
+
 def test_goal_sight_config():
     assert config_lib.load(WALK).env.goal_sight == 0.0
     assert config_lib.load(WALK, ["env.goal_sight=5"]).env.goal_sight == 5.0

@@ -62,8 +62,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     backend = jax.default_backend()
     cfg = eval_run.load_config(args.run_dir, backend)
-    if args.goal_distance is not None:
-        cfg = eval_run.with_goal_distance(cfg, args.goal_distance)
+    cfg = eval_run.with_goal_flags(cfg, args)
     continuous.check_config(cfg)
     run = rundir.RunDir(Path(args.run_dir))
     enable_compilation_cache()

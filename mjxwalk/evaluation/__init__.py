@@ -38,6 +38,8 @@ from mjxwalk.evaluation.run import (
     load_policy,
     trial_config,
     with_goal_distance,
+    with_goal_flags,
+    with_goal_sight,
 )
 
 __all__ = [
@@ -63,5 +65,7 @@ __all__ = [
     "trial_config",
     "trial_rows",
     "with_goal_distance",
+    "with_goal_flags",
+    "with_goal_sight",
     "write_json",
 ]

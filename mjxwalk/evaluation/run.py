@@ -113,8 +113,7 @@ def evaluate(args: argparse.Namespace) -> int:
     cfg = load_config(args.run_dir, backend)
     if args.safe_mode:
         cfg = dataclasses.replace(cfg, steps=dataclasses.replace(cfg.steps, safe_mode=True))
-    if args.goal_distance is not None:
-        cfg = with_goal_distance(cfg, args.goal_distance)
+    cfg = with_goal_flags(cfg, args)
     run = rundir.RunDir(Path(args.run_dir))
     if args.plots:
         for path in (run.metrics_path, run.episodes_path):
@@ -127,6 +126,32 @@ def evaluate(args: argparse.Namespace) -> int:
         # a GL context left to the garbage collector at exit makes EGL print tracebacks
         if video is not None:
             video.renderer.close()
+
+
+def with_goal_flags(cfg, args: argparse.Namespace):
+    """``cfg`` with the goals ``--goal-distance`` and ``--goal-sight`` ask for, if any."""
+    if args.goal_distance is not None:
+        cfg = with_goal_distance(cfg, args.goal_distance)
+    if getattr(args, "goal_sight", None) is not None:
+        cfg = with_goal_sight(cfg, args.goal_sight)
+    return cfg
+
+
+def with_goal_sight(cfg, sight: float):
+    """``cfg`` with the state seeing the goal at most ``sight`` m away (``--goal-sight``,
+    ``env.goal_sight``): the same parameters, another input for goals farther away.
+
+    Raises:
+        UserError: The phase is not the low level, or ``sight`` is not beyond the goal radius.
+    """
+    if cfg.phase != "low_level":
+        raise UserError(f"--goal-sight is for the low level only (the run's phase is {cfg.phase})")
+    if sight <= cfg.env.goal_radius:
+        raise UserError(
+            f"--goal-sight {sight:g} m must exceed the run's goal radius"
+            f" ({cfg.env.goal_radius:g} m)"
+        )
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, goal_sight=sight))
 
 
 def with_goal_distance(cfg, distance: float):
@@ -194,7 +219,8 @@ def evaluate_policy(
     print(
         f"{args.episodes} trials on {jax.devices()[0].platform}, seed {args.seed}, up to"
         f" {max_steps * env.period:g} s each ({max_steps} actions of {env.period:g} s)"
-        + (f", goals {cfg.env.goal_distance:g} m away" if cfg.env.goal_distance > 0 else ""),
+        + (f", goals {cfg.env.goal_distance:g} m away" if cfg.env.goal_distance > 0 else "")
+        + (f", seen at most {cfg.env.goal_sight:g} m away" if cfg.env.goal_sight > 0 else ""),
         flush=True,
     )
     push_newtons = getattr(args, "push", 0.0) or 0.0
@@ -231,6 +257,7 @@ def evaluate_policy(
         "period_s": env.period,
         "safe_mode": bool(args.safe_mode),
         "goal_distance": cfg.env.goal_distance or None,
+        "goal_sight": cfg.env.goal_sight or None,
         "trials": rows,
         "summary": summary,
         "by_goal_bearing": bearings,
