@@ -13,7 +13,8 @@
 #   resume    more high-level updates for RESUME_S s, from the train stage's run
 #   walk      configs/low_level_walk.yaml for TRAIN_S s (resumed from the tar WALK_TGZ names, if
 #             any), then 100 trials at 5 m
-#             (EVAL_GOAL m); EXPORT_ALL=1 also exports every kept checkpoint (curve.tgz)
+#             (EVAL_GOAL m; EVAL_EXTRA adds flags, e.g. "--goal-sight 3"); EXPORT_ALL=1 also
+#             exports every kept checkpoint (curve.tgz)
 #   ablation  benchmarks/low_level_ablation.py, ROW_S s a row (ROWS picks them, in order: 0-10
 #             the ladder, 11-13 beyond); each row comes back as a run tar
 #   stress    benchmarks/stepgen_stress.py: N sequences of L random legal high-level actions per
@@ -191,9 +192,10 @@ walk)
     # shellcheck disable=SC2086
     timeout -k 60 -s TERM "${TRAIN_S:-420}" "$py" -m mjxwalk.train $start --run-dir "$run" \
         ${EXTRA:-} > "$OUT/walk_train.log" 2>&1
+    # shellcheck disable=SC2086
     timeout -k 20 "${EVAL_S:-150}" "$py" -m mjxwalk.evaluate --run-dir "$run" --episodes 100 \
         --seed 0 --goal-distance "${EVAL_GOAL:-5}" --max-seconds "${EVAL_MAX_S:-30}" \
-        --json "$OUT/walk_eval${TAG:-}.json" > "$OUT/walk_eval${TAG:-}.log" 2>&1
+        ${EVAL_EXTRA:-} --json "$OUT/walk_eval${TAG:-}.json" > "$OUT/walk_eval${TAG:-}.log" 2>&1
     tail -n 3 "$OUT/walk_eval${TAG:-}.log"
     if [ "${EXPORT_ALL:-0}" = 1 ]; then
         # Every kept checkpoint as a parameters-only policy folder (about 1.5 MB each, against
