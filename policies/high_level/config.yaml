@@ -1,0 +1,104 @@
+phase: high_level
+seed: 0
+env:
+  num_envs: 2048
+  control_hz: 2.0
+  step_fraction: 0.05
+  command_base: measured
+  keep_target: hold
+  history: 10
+  episode_seconds: 600.0
+  goal_square: 20.0
+  goal_min_distance: 1.0
+  goal_radius: 0.5
+  fall_pelvis_z: 0.6
+  fall_tilt_deg: 60.0
+  contact_height: 0.005
+  contact_force: 1.0
+  goal_distance: 0.0
+  goal_terminal: true
+  on_goal: end
+  observation_frame: world
+  goal_sight: 0.0
+reward:
+  time_start: 60.0
+  time_rate: 0.1
+  distance: 15.0
+  angle: 15.0
+  gradual: 15.0
+  stability: 15.0
+  joint_angle: 15.0
+  joint_torque: 15.0
+  angle_margin: 0.1
+  torque_margin: 0.2
+  scale: 0.25
+  progress: 0.0
+  progress_speed: 0.5
+  progress_facing: false
+sim:
+  contacts: full
+  joint_noise: 0.02
+  impl: jax
+agent:
+  hidden:
+  - 64
+  - 64
+  activation: relu
+  gamma: 0.5
+  l1: 0.0
+  l2: 0.0
+  optimizer: adam
+  learning_rate: 0.001
+  grad_clip: 0.0
+  acting_refresh: 100
+  target_refresh: 0
+  value: greedy
+  layer_norm: false
+  double_q: false
+  n_step: 1
+train:
+  total_updates: 50000
+  mode: replay
+  iterations_per_chunk: 2
+  updates_per_iteration: 256
+  minibatch: 256
+  replay_capacity: 65536
+  min_replay: 512
+  epsilon_start: 0.2
+  epsilon_end: 0.2
+  epsilon_decay_updates: 1
+  checkpoint_every: 2
+  keep_checkpoints: 3
+  save_replay: false
+  save_env_state: false
+  episodes_per_chunk: 1000
+  devices: auto
+  replay_groups: auto
+gait:
+  step_length: 0.2
+  step_height: 0.03
+  stance_width: 0.223
+  turn_deg: 10.0
+  turn_creep_deg: 1.2
+  shift: 1.2
+  lift: 0.2
+  swing: 0.4
+  place: 0.2
+  shift_back: 1.2
+steps:
+  max_actions: 300
+  angle_threshold_deg: 10.0
+  safe_mode: false
+  explorer: annealing
+  anneal_iterations: 4
+  anneal_temperature_start: 1.0
+  anneal_temperature_end: 0.1
+  anneal_decay_updates: 20000
+shaping:
+  enabled: false
+  probability: 0.5
+  per: episode
+  mutation: 0.05
+  demos: 16
+  demo_actions: 12
+  demo_file: ''
