@@ -144,7 +144,7 @@ def add_trial_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--video",
         metavar="FILE",
-        help="render one trial to an MP4 (25-40 fps, real time; about 0.07 s a frame on a CPU)",
+        help="render one trial to an MP4 (25-50 fps, real time; about 0.07 s a frame on a CPU)",
     )
     parser.add_argument(
         "--video-trial",
