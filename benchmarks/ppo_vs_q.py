@@ -28,6 +28,9 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from mjxwalk.export import training_seconds  # noqa: E402
 
 #: The README's CPU recipe of the walk config (RESULTS sections 13 and 17), with checkpoints
 #: every 5 chunks (about 30 s apart) kept, so that each minute mark has one close past it.
@@ -54,12 +57,11 @@ def checkpoint_at_minutes(metrics: list[dict], steps: list[int], minutes: float)
     """
     if not steps:
         raise ValueError("the run has no checkpoints")
-    done, seconds_at = 0.0, {}
-    for row in metrics:
-        done += row["chunk_seconds"]
-        seconds_at[row["update"]] = done
     ordered = sorted(steps)
-    return next((s for s in ordered if seconds_at.get(s, 0.0) >= 60.0 * minutes), ordered[-1])
+    budget = 60.0 * minutes
+    return next(
+        (s for s in ordered if (training_seconds(metrics, s) or 0.0) >= budget), ordered[-1]
+    )
 
 
 def ppo_policy_at_mark(policies: list[dict], minutes: float) -> str:

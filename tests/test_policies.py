@@ -13,6 +13,7 @@ wrong. With no policies shipped there is nothing to check.
 from __future__ import annotations
 
 import dataclasses
+import types
 
 import jax
 import numpy as np
@@ -36,10 +37,10 @@ def test_shipped_policy_restores_and_starts_its_trials_as_its_json_records(folde
     cfg = evaluation.load_config(folder, jax.default_backend())
     if report["safe_mode"]:
         cfg = dataclasses.replace(cfg, steps=dataclasses.replace(cfg.steps, safe_mode=True))
-    if report["goal_distance"]:
-        cfg = evaluation.with_goal_distance(cfg, report["goal_distance"])
-    if report.get("goal_sight"):
-        cfg = evaluation.with_goal_sight(cfg, report["goal_sight"])
+    recorded_goals = types.SimpleNamespace(
+        goal_distance=report["goal_distance"], goal_sight=report.get("goal_sight")
+    )
+    cfg = evaluation.with_goal_flags(cfg, recorded_goals)
     policy = evaluation.load_policy(folder, cfg, None)
     assert (policy.step, policy.updates) == (report["checkpoint"], report["updates"])
 

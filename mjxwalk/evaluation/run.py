@@ -132,7 +132,7 @@ def with_goal_flags(cfg, args: argparse.Namespace):
     """``cfg`` with the goals ``--goal-distance`` and ``--goal-sight`` ask for, if any."""
     if args.goal_distance is not None:
         cfg = with_goal_distance(cfg, args.goal_distance)
-    if getattr(args, "goal_sight", None) is not None:
+    if args.goal_sight is not None:
         cfg = with_goal_sight(cfg, args.goal_sight)
     return cfg
 
